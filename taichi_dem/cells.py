@@ -21,9 +21,12 @@ class NeighbourStore:
     rebuild reads copy c and writes 1 - c. Entries ``k >= own_start[c, i]`` have j > i: the pairs
     that particle i *owns* (it computes them, body 1 = i) and whose tangential spring lives in
     ``xi[c, i, k]``. For k < own_start, j < i owns the pair, at slot ``rev[c, i, k]`` of j's list.
-    The pair results of a step (force on body 2, contact point, evaluated flag) live in
-    ``result[i, k]`` at the owner's slot.
+    The pair results of a step live in ``result[i, k]`` at the owner's slot: force on body 2, then
+    either body 2's torque (when the owner's own share is summed in the pair pass) or the common
+    application point (when every particle gathers all its pairs), then the evaluated flag.
     """
+
+    SCRATCH = ("result", "own_force", "own_torque")   # written by each step's pair pass before use
 
     def __init__(self, n: int, capacity: int, real):
         self.n = n
@@ -33,9 +36,11 @@ class NeighbourStore:
         self.xi = ti.Vector.field(3, real, shape=(2, n, capacity))   # tangential spring (m)
         self.count = ti.field(ti.i32, shape=(2, n))                  # min(true count, capacity)
         self.own_start = ti.field(ti.i32, shape=(2, n))
-        # per owned slot, one block: force on body 2 (N, the larger index), common application point (m),
-        # and a flag: > -1 when the pair was evaluated this step (force then valid, maybe zero)
-        self.result = ti.Vector.field(7, real, shape=(n, capacity))
+        # per owned slot, one block: force on body 2 (N, the larger index), body 2's torque about its
+        # centre (N m) or the common application point (m), and a flag: > -1 when the pair was
+        # evaluated this step (force then valid, maybe zero); padded to 8 so that no block straddles
+        # two cache lines (f32)
+        self.result = ti.Vector.field(8, real, shape=(n, capacity))
         self.own_force = ti.Vector.field(3, real, shape=n)           # N, sum over i's owned pairs, on i
         self.own_torque = ti.Vector.field(3, real, shape=n)          # N m, about i's centre
         self.max_count = ti.field(ti.i32, shape=())                  # largest true count of the last build
@@ -54,8 +59,11 @@ class NeighbourStore:
 class CellGrid:
     """Uniform grid over the domain; periodic along x and/or y when asked."""
 
+    SCRATCH = ("cell_count", "cell_fill")   # zero between sorts (cleared again on restore)
+
     def __init__(self, n: int, lo, hi, cell_size: float, periodic=(None, None), periodic_origin=(0.0, 0.0),
-                 real=ti.f32):
+                 real=ti.f32, serial: bool = False):
+        self.serial = bool(serial)   # tiny systems: one thread, no thread-pool dispatch (~0.1 ms a loop)
         lo = np.array(lo, float)
         hi = np.array(hi, float)
         self.periodic = tuple(periodic)
@@ -106,11 +114,17 @@ class CellGrid:
     def cell_index(self, c):
         return (c[0] * self.dims[1] + c[1]) * self.dims[2] + c[2]
 
-    @ti.kernel
-    def _sort(self, pos: ti.template(), b: ti.i32, n: ti.i32):
-        for c in range(self.ncell):
-            self.cell_count[c] = 0
-            self.cell_fill[c] = 0
+    def clear_counters(self):
+        """Zero the per-cell counters (the sort leaves them at zero; a restored state may not)."""
+        self.cell_count.fill(0)
+        self.cell_fill.fill(0)
+
+    @ti.func
+    def count_sort(self, pos: ti.template(), b, n):
+        """Counting sort of particles 0..n-1 at pos[b, i] into cells (three parallel loops: call it at a
+        kernel's top level). The counters are zero on entry (fields start at zero, the prefix loop
+        clears what it has read), which saves a clearing pass (each loop costs a dispatch)."""
+        ti.loop_config(serialize=ti.static(self.serial))
         for i in range(n):
             c = self.cell_index(self.cell_coord(pos[b, i]))
             self.particle_cell[i] = c
@@ -121,10 +135,10 @@ class CellGrid:
                 self.cell_start[0] = 0
             else:
                 self.cell_start[c] = self.cell_start[c - 1] + self.cell_count[c - 1]
+                self.cell_count[c - 1] = 0
+                self.cell_fill[c - 1] = 0
+        ti.loop_config(serialize=ti.static(self.serial))
         for i in range(n):
             c = self.particle_cell[i]
             slot = self.cell_start[c] + ti.atomic_add(self.cell_fill[c], 1)
             self.sorted_ids[slot] = i
-
-    def sort(self, pos, b: int, n: int):
-        self._sort(pos, b, n)

@@ -4,7 +4,8 @@ What is saved is found, not listed: every Taichi field that is an attribute of t
 (``wall_xi``, ``flag``, contact tables, ...), of ``sim.state`` (double-buffered positions,
 velocities, spins, shafts, the leapfrog ``vhalf`` and ``angmom``, quaternions, build
 references, ``alive``, ...), of the neighbour store ``sim.nb`` (lists, reverse slots,
-tangential springs ``xi``, counts, pair results) and of the cell grid ``sim.grid``; and every
+tangential springs ``xi``, counts) and of the cell grid ``sim.grid`` (less the scratch fields a
+class names in ``SCRATCH``: pair results, cell counters); and every
 plain ``int``/``float``/``bool`` attribute of those objects (time, step_count, time_origin,
 rebuilds, nb_cur, buffer, capacity, ...). A field added to any of them later is saved too.
 
@@ -45,7 +46,10 @@ def _objects(sim) -> dict:
 
 
 def _fields(obj) -> dict:
-    return {k: v for k, v in sorted(vars(obj).items()) if _is_field(v)}
+    """The fields of obj that hold state: all but those it names in ``SCRATCH`` (rewritten before
+    they are read in every step or rebuild, e.g. the per-step pair results)."""
+    skip = getattr(type(obj), "SCRATCH", ())
+    return {k: v for k, v in sorted(vars(obj).items()) if _is_field(v) and k not in skip}
 
 
 def _scalars(obj) -> dict:
@@ -144,6 +148,9 @@ def restore_checkpoint(sim, h5group) -> dict:
         for k, v in get_json(g, "_scalars").items():
             if hasattr(obj, k) and type(getattr(obj, k)) is type(v):
                 setattr(obj, k, v)
+    grid = getattr(sim, "grid", None)
+    if grid is not None:
+        grid.clear_counters()   # scratch that the sort expects at zero (an older version left it set)
     out = {}
     for name in ("rng_state", "config", "extra"):
         out[name] = get_json(h5group, name) if name in h5group else None

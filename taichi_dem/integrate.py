@@ -21,11 +21,21 @@ def quat_axis(q):
 
 @ti.func
 def quat_rotate(q, omega, h):
-    """q turned by the world-frame rotation vector omega * h, normalised."""
-    th = omega.norm() * h
+    """q turned by the world-frame rotation vector omega * h, normalised.
+
+    dq = (cos(th/2), sin(th/2) omega/|omega|) with th = |omega| h. Below th = 0.01 rad per step (every
+    well-resolved run) the series cos(th/2) = 1 - th^2/8 + th^4/384 and sin(th/2)/th = 1/2 - th^2/48
+    + th^4/3840 are used: truncation < th^6/46080 ~ 2e-17, below f64 rounding, and no sin, cos or
+    square root on the hot path."""
+    th2 = omega.dot(omega) * (h * h)
     dq = ti.Vector([1.0, 0.0, 0.0, 0.0])
-    if th > 0.0:
-        ax = omega.normalized()
+    if th2 < 1e-4:
+        c = 1.0 - th2 * (1.0 / 8.0) + th2 * th2 * (1.0 / 384.0)
+        s = h * (0.5 - th2 * (1.0 / 48.0) + th2 * th2 * (1.0 / 3840.0))
+        dq = ti.Vector([c, s * omega[0], s * omega[1], s * omega[2]])
+    else:
+        th = ti.sqrt(th2)
+        ax = omega / (th / h)
         s = ti.sin(0.5 * th)
         dq = ti.Vector([ti.cos(0.5 * th), s * ax[0], s * ax[1], s * ax[2]])
     r = quat_mul(dq, q)

@@ -195,7 +195,7 @@ class Model:
     periodic_origin: tuple = (0.0, 0.0)
     gravity: tuple = (0.0, 0.0, -G)             # m/s^2
     domain: tuple | None = None                 # (lo(3), hi(3)) box for the cell grid (m)
-    skin: float | None = None                   # Verlet skin (m); default 0.2 x mean diameter
+    skin: float | None = None                   # Verlet skin (m); default 0.2 x mean bounding diameter
     container: dict | None = None               # outline for the renderer
     neighbour_capacity: int | None = None       # initial neighbours per particle (grows on overflow)
 

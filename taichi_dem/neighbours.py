@@ -34,11 +34,19 @@ class NeighbourListsMixin:
 
     # ------------------------------------------------------------------ neighbour lists
     @ti.kernel
-    def _build_lists(self, old: ti.template(), new: ti.template(), src: ti.i32, dst: ti.i32, b: ti.i32):
-        """Neighbour lists into copy ``dst`` of ``new``, springs carried from copy ``src`` of ``old``."""
+    def _build_lists(self, old: ti.template(), new: ti.template(), src: ti.i32, dst: ti.i32,
+                     b: ti.i32) -> ti.math.ivec2:
+        """One launch: wrap periodic positions, sort into cells, then the neighbour lists into copy
+        ``dst`` of ``new``, springs carried from copy ``src`` of ``old``. Clears the rebuild flag.
+        Returns (largest true count, one-sided entries)."""
+        self.flag[None] = 0
+        if ti.static(self.periodic != (None, None)):
+            self.wrap_positions(b)
+        self.grid.count_sort(self.state.pos, b, self.n)
         new.max_count[None] = 0
         sx, sy, sz = ti.static(self.grid.stencil)
         ox, oy, oz = ti.static(self.grid.offsets[0][0], self.grid.offsets[1][0], self.grid.offsets[2][0])
+        ti.loop_config(serialize=ti.static(self.serial))
         for i in range(self.n):
             cnt = 0
             if self.state.alive[i]:
@@ -98,6 +106,7 @@ class NeighbourListsMixin:
             self.state.ref_pos[i] = self.state.pos[b, i]
             self.state.ref_shaft[i] = self.state.shaft[b, i]
         new.missing[None] = 0
+        ti.loop_config(serialize=ti.static(self.serial))
         for i in range(self.n):
             for a in range(new.own_start[dst, i]):
                 j = new.idx[dst, i, a]
@@ -112,9 +121,11 @@ class NeighbourListsMixin:
                 else:
                     new.rev[dst, i, a] = -1
                     ti.atomic_add(new.missing[None], 1)
+        return ti.math.ivec2(new.max_count[None], new.missing[None])
 
-    @ti.kernel
-    def _wrap(self, b: ti.i32):
+    @ti.func
+    def wrap_positions(self, b):
+        ti.loop_config(serialize=ti.static(self.serial))
         for i in range(self.n):
             x = self.state.pos[b, i]
             for k in ti.static(range(2)):
@@ -127,14 +138,10 @@ class NeighbourListsMixin:
     def rebuild(self):
         """Wrap periodic positions, sort into cells and rebuild the neighbour lists (growing on overflow)."""
         b = self.state.buffer
-        if self.periodic != (None, None):
-            self._wrap(b)
-        self.grid.sort(self.state.pos, b, self.n)
         src, dst = self.nb_cur, 1 - self.nb_cur
-        self._build_lists(self.nb, self.nb, src, dst, b)
-        need = int(self.nb.max_count[None])
-        if need <= self.nb.capacity and int(self.nb.missing[None]):
-            raise CapacityError(f"{int(self.nb.missing[None])} one-sided neighbour entries after a rebuild "
+        need, missing = (int(c) for c in self._build_lists(self.nb, self.nb, src, dst, b))
+        if need <= self.nb.capacity and missing:
+            raise CapacityError(f"{missing} one-sided neighbour entries after a rebuild "
                                 "(internal error: the pair criterion must be symmetric)")
         if need > self.nb.capacity:
             cap = int(max(need + 4, 1.5 * self.nb.capacity))
@@ -146,7 +153,6 @@ class NeighbourListsMixin:
             self.nb = bigger
             self.capacity_growths += 1
         self.nb_cur = dst
-        self.flag[None] = 0
         self.rebuilds += 1
 
     # ------------------------------------------------------------------ the step

@@ -80,7 +80,7 @@ class Simulation(NeighbourListsMixin, DiagnosticsMixin):
         # Rods keep the plain gather: with the shaft geometry inlined, the summed variant trips an
         # assertion in LLVM 15's SLP vectorizer inside Taichi 1.7.4 (f64).
         self.own_sums = not self.has_rods
-        self.steps_per_launch = int(steps_per_launch if steps_per_launch else (1 if self.serial else 4))
+        self.steps_per_launch = int(steps_per_launch if steps_per_launch else 4)
         self.time_origin = 0.0
         self.clamp_normal = bool(model.contact.clamp_normal)
         self.n_ends = 2 if self.has_rods else 1
@@ -93,6 +93,11 @@ class Simulation(NeighbourListsMixin, DiagnosticsMixin):
         # --- state and tables --------------------------------------------------------
         self.state = State(model, self.real)
         kf, cf, mu, wkf, wcf, wmu = model.contact.tables()
+        # one material everywhere: the law's factors are compile-time constants (no table lookups)
+        self.uniform_law = None
+        if all(np.all(t == t.flat[0]) for t in (kf, cf, mu)) and all(np.all(t == t.flat[0]) for t in (wkf, wcf, wmu)):
+            self.uniform_law = tuple(float(t.flat[0]) for t in (kf, cf, mu, wkf, wcf, wmu))
+        self.is_uniform_law = self.uniform_law is not None
         s = kf.shape[0]
         self.kfac = ti.field(self.real, shape=(s, s))
         self.cfac = ti.field(self.real, shape=(s, s))
@@ -105,23 +110,17 @@ class Simulation(NeighbourListsMixin, DiagnosticsMixin):
                      (self.wmu, wmu)):
             f.from_numpy(np.asarray(v, npdt))
         self.wall_xi = ti.Vector.field(3, self.real, shape=(self.n, max(1, self.n_wall_slots)))
-        npl = max(1, len(self.planes))
-        self.plane_point = ti.Vector.field(3, self.real, shape=npl)
-        self.plane_normal = ti.Vector.field(3, self.real, shape=npl)
-        self.plane_moves = ti.field(ti.i32, shape=npl)
-        if self.planes:
-            self.plane_point.from_numpy(np.array([p[0] for p in self.planes], npdt))
-            self.plane_normal.from_numpy(np.array([p[1] for p in self.planes], npdt))
-            self.plane_moves.from_numpy(np.array([int(p[2]) for p in self.planes], np.int32))
         self.wall_xi.fill(0)
         self.flag = ti.field(ti.i32, shape=())   # bit 0: rebuild needed, bit 1: non-finite value seen
         # --- neighbour search ----------------------------------------------------------
         br = p.bounding_radius
-        self.skin = float(model.skin if model.skin is not None else 0.2 * 2 * float(np.mean(p.radius)))
+        # default skin: a fifth of the mean bounding diameter (a rod's tips sweep further than its
+        # centre moves, so a skin sized by the shaft radius alone rebuilds every few steps)
+        self.skin = float(model.skin if model.skin is not None else 0.2 * 2 * float(np.mean(br)))
         self.half_skin = 0.5 * self.skin
         cell = 2 * float(br.max()) + self.skin
         lo, hi = self._domain(model, cell)
-        self.grid = CellGrid(self.n, lo, hi, cell, self.periodic, self.periodic_origin, self.real)
+        self.grid = CellGrid(self.n, lo, hi, cell, self.periodic, self.periodic_origin, self.real, self.serial)
         self.bound_r = ti.field(self.real, shape=self.n)
         self.bound_r.from_numpy(br.astype(npdt))
         cap = model.neighbour_capacity or self._guess_capacity(p)
@@ -175,6 +174,40 @@ class Simulation(NeighbourListsMixin, DiagnosticsMixin):
         return x1, x2, y1, y2
 
     @ti.func
+    def pair_law(self, i, j):
+        """k_n / m_eff (1/s^2), c_n / m_eff (1/s) and mu of the pair (i, j)."""
+        kf = 0.0
+        cf = 0.0
+        mu = 0.0
+        if ti.static(self.is_uniform_law):
+            kf = self.uniform_law[0]
+            cf = self.uniform_law[1]
+            mu = self.uniform_law[2]
+        else:
+            sp1 = self.state.species[i]
+            sp2 = self.state.species[j]
+            kf = self.kfac[sp1, sp2]
+            cf = self.cfac[sp1, sp2]
+            mu = self.mu[sp1, sp2]
+        return kf, cf, mu
+
+    @ti.func
+    def wall_law(self, sp):
+        """k_n / m (1/s^2), c_n / m (1/s) and mu of species sp against the walls."""
+        kf = 0.0
+        cf = 0.0
+        mu = 0.0
+        if ti.static(self.is_uniform_law):
+            kf = self.uniform_law[3]
+            cf = self.uniform_law[4]
+            mu = self.uniform_law[5]
+        else:
+            kf = self.wkfac[sp]
+            cf = self.wcfac[sp]
+            mu = self.wmu[sp]
+        return kf, cf, mu
+
+    @ti.func
     def pair_contact(self, i, j, b, c, k, nb: ti.template(), dt):
         """Contact of the pair owned by i (body 1) with j > i (body 2), list slot k: stores the force on
         body 2, the common application point and the overlap; returns force and torque on body 1 (i)."""
@@ -199,14 +232,17 @@ class Simulation(NeighbourListsMixin, DiagnosticsMixin):
             m1 = self.state.mass[i]
             m2 = self.state.mass[j]
             meff = m1 * m2 / (m1 + m2)
-            sp1 = self.state.species[i]
-            sp2 = self.state.species[j]
-            kn = meff * self.kfac[sp1, sp2]
-            cn = meff * self.cfac[sp1, sp2]
+            kf, cf, mu = self.pair_law(i, j)
+            kn = meff * kf
+            cn = meff * cf
             fc, xi, wgt = contact_force(un, ov, vr, nb.xi[c, i, k], kn, cn, self.kt_over_kn * kn,
-                                        self.ct_over_cn * cn, self.mu[sp1, sp2], dt, ti.static(self.clamp_normal))
+                                        self.ct_over_cn * cn, mu, dt, ti.static(self.clamp_normal))
             nb.xi[c, i, k] = xi
-            nb.result[i, k] = ti.Vector([fc[0], fc[1], fc[2], cp[0], cp[1], cp[2], ov])
+            if ti.static(self.own_sums):   # the gather needs body 2's force and torque only
+                tj = (cp - x2).cross(fc)
+                nb.result[i, k] = ti.Vector([fc[0], fc[1], fc[2], tj[0], tj[1], tj[2], ov, 0.0])
+            else:
+                nb.result[i, k] = ti.Vector([fc[0], fc[1], fc[2], cp[0], cp[1], cp[2], ov, 0.0])
             f1 = -fc
             t1 = (cp - x1).cross(f1)
         else:
@@ -225,32 +261,33 @@ class Simulation(NeighbourListsMixin, DiagnosticsMixin):
         torque = ti.Vector([0.0, 0.0, 0.0])
         c = end - (r - 0.5 * ov) * un
         vr = v + w.cross(c - x) - wall_vel
-        kn = m * self.wkfac[sp]
-        cn = m * self.wcfac[sp]
+        kf, cf, mu = self.wall_law(sp)
+        kn = m * kf
+        cn = m * cf
         fc, xi, wgt = contact_force(un, ov, vr, self.wall_xi[i, slot], kn, cn, self.kt_over_kn * kn,
-                                    self.ct_over_cn * cn, self.wmu[sp], dt, ti.static(self.clamp_normal))
+                                    self.ct_over_cn * cn, mu, dt, ti.static(self.clamp_normal))
         self.wall_xi[i, slot] = xi
         f = fc
         torque = (c - x).cross(fc)
         return f, torque
 
     @ti.func
-    def wall_gap(self, wi, end, off):
-        """Gap (m), inward normal and wall velocity flag of plane wi (wi = n_planes: the cylinder)."""
+    def wall_gap(self, wi: ti.template(), end, off):
+        """Gap (m), inward normal and wall velocity flag of plane wi (wi = n_planes: the cylinder).
+        wi is a compile-time index: each wall's point and normal are constants in the code."""
         gap = 0.0
         n_ = ti.Vector([0.0, 0.0, 1.0])
         moves = 0
-        if wi < ti.static(len(self.planes)):
-            n_ = self.plane_normal[wi]
-            p0 = self.plane_point[wi]
-            if ti.static(self.vibrating):
-                if self.plane_moves[wi]:
-                    p0 += off
-                    moves = 1
+        if ti.static(wi < len(self.planes)):
+            n_ = ti.Vector(self.planes[wi][1])
+            p0 = ti.Vector(self.planes[wi][0])
+            if ti.static(self.vibrating and self.planes[wi][2]):
+                p0 += off
+                moves = 1
             gap = plane_gap(end, p0, n_)
         else:
             if ti.static(self.has_cylinder):
-                gap, n_ = cylinder_gap(end, ti.static(self.cyl[0]), ti.static(self.cyl[1]), ti.static(self.cyl[2]))
+                gap, n_ = cylinder_gap(end, self.cyl[0], self.cyl[1], self.cyl[2])
                 if ti.static(self.cyl[3] and self.vibrating):
                     moves = 1
         return gap, n_, moves
@@ -328,12 +365,15 @@ class Simulation(NeighbourListsMixin, DiagnosticsMixin):
                         res = nb.result[owner, slot]
                         f = sign * ti.Vector([res[0], res[1], res[2]])
                         F += f
-                        T += self.min_image(ti.Vector([res[3], res[4], res[5]]) - x).cross(f)
+                        if ti.static(self.own_sums):       # only lower owners here: body 2's torque
+                            T += ti.Vector([res[3], res[4], res[5]])
+                        else:                              # the common application point
+                            T += self.min_image(ti.Vector([res[3], res[4], res[5]]) - x).cross(f)
                 # walls, per shaft end (planes, then the cylinder)
                 for e in ti.static(range(self.n_ends)):
                     end, active = self.shaft_end(i, b, x, e)
                     if active:
-                        for wi in range(ti.static(self.n_walls)):
+                        for wi in ti.static(range(self.n_walls)):
                             gap, n_, moves = self.wall_gap(wi, end, off)
                             slot = wi * ti.static(self.n_ends) + e
                             if gap < 1.05 * r:
