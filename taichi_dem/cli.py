@@ -132,9 +132,13 @@ def cmd_ibbm(args) -> int:
 
 
 def cmd_analyze(args) -> int:
-    from .analyze import analyze_run
+    from .analyze import analyze_run, phase_diagram
 
-    return analyze_run(args.run, json_only=args.json, plots=not args.no_plots)
+    if args.phase_diagram:
+        return phase_diagram(args.run, args.phase_diagram, json_only=args.json)
+    if len(args.run) != 1:
+        return _err("analyze takes one run file (several only with --phase-diagram)")
+    return analyze_run(args.run[0], json_only=args.json, plots=not args.no_plots)
 
 
 def _delegate(module: str, func: str):
@@ -198,7 +202,9 @@ def build_parser() -> argparse.ArgumentParser:
     i.add_argument("--gamma", type=float, required=True, help="peak acceleration Gamma in g")
     i.add_argument("--json", action="store_true")
     a = sub.add_parser("analyze", help="the scene's metrics of a run file, with time-series plots")
-    a.add_argument("run")
+    a.add_argument("run", nargs="+", help="run file (several with --phase-diagram)")
+    a.add_argument("--phase-diagram", metavar="PNG", help="rods_periodic runs: the phase diagram of Fig 3.13 "
+                   "(peak fluctuant energy over U_R and U_V, coloured by VOR) into PNG")
     a.add_argument("--json", action="store_true")
     a.add_argument("--no-plots", action="store_true")
     for name, (_, _, help_) in DELEGATED.items():

@@ -17,7 +17,7 @@ class DiagnosticsMixin:
     @ti.func
     def pair_overlap(self, i, j, b):
         """Overlap (m) of the shafts' closest points for i < j at buffer b (eq 1.7)."""
-        x1, x2, y1, y2 = self.pair_points(i, j, b)
+        x2, y1, y2 = self.pair_points(i, j, b)
         return self.state.radius[i] + self.state.radius[j] - (y2 - y1).norm()
 
     @ti.kernel

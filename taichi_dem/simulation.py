@@ -162,16 +162,23 @@ class Simulation(NeighbourListsMixin, DiagnosticsMixin):
     @ti.func
     def pair_points(self, i, j, b):
         """Centres x1, x2 (x2 the periodic image nearest x1) and closest shaft points y1, y2 (§1.1)."""
-        x1 = self.state.pos[b, i]
+        a1 = ti.Vector([0.0, 0.0, 0.0])
+        if ti.static(self.has_rods):
+            a1 = self.state.shaft[b, i]
+        return self.pair_points_from(self.state.pos[b, i], a1, j, b)
+
+    @ti.func
+    def pair_points_from(self, x1, a1, j, b):
+        """:meth:`pair_points` with body 1's centre x1 and half shaft a1 given (hoisted by the caller)."""
         x2 = x1 + self.min_image(self.state.pos[b, j] - x1)
         y1 = x1
         y2 = x2
         if ti.static(self.has_rods):
-            s, t = segment_closest_params(x1, self.state.shaft[b, i], x2, self.state.shaft[b, j],
-                                          ti.static(self.parallel_sin2))
-            y1 = x1 + s * self.state.shaft[b, i]
-            y2 = x2 + t * self.state.shaft[b, j]
-        return x1, x2, y1, y2
+            a2 = self.state.shaft[b, j]
+            s, t = segment_closest_params(x1, a1, x2, a2, ti.static(self.parallel_sin2))
+            y1 = x1 + s * a1
+            y2 = x2 + t * a2
+        return x2, y1, y2
 
     @ti.func
     def pair_law(self, i, j):
@@ -208,11 +215,12 @@ class Simulation(NeighbourListsMixin, DiagnosticsMixin):
         return kf, cf, mu
 
     @ti.func
-    def pair_contact(self, i, j, b, c, k, nb: ti.template(), dt):
+    def pair_contact(self, i, j, b, c, k, nb: ti.template(), dt, x1, a1, v1, w1, r1, m1):
         """Contact of the pair owned by i (body 1) with j > i (body 2), list slot k: stores the force on
-        body 2, the common application point and the overlap; returns force and torque on body 1 (i)."""
-        x1, x2, y1, y2 = self.pair_points(i, j, b)
-        r1 = self.state.radius[i]
+        body 2 (and its torque, or the common application point) and the overlap; returns force and
+        torque on body 1 (i). Body 1's centre, half shaft, velocity, spin, radius and mass come from the
+        caller, read once for all of i's pairs."""
+        x2, y1, y2 = self.pair_points_from(x1, a1, j, b)
         r2 = self.state.radius[j]
         dv = y2 - y1
         reach = 1.05 * (r1 + r2)
@@ -220,16 +228,27 @@ class Simulation(NeighbourListsMixin, DiagnosticsMixin):
         ov = -1.0
         f1 = ti.Vector([0.0, 0.0, 0.0])
         t1 = ti.Vector([0.0, 0.0, 0.0])
-        if d2 < reach * reach:
+        touching = d2 < reach * reach
+        dist = 0.0
+        un = ti.Vector([0.0, 0.0, 1.0])   # coincident shafts: push apart along z, deterministic
+        v2 = ti.Vector([0.0, 0.0, 0.0])
+        if touching:
             dist = ti.sqrt(d2)
             ov = r1 + r2 - dist
-            un = ti.Vector([0.0, 0.0, 1.0])   # coincident shafts: push apart along z, deterministic
             if dist > 1e-9 * (r1 + r2):
                 un = dv / dist
+            if ti.static(not self.has_rods):
+                # spheres: spin adds nothing along the normal, so the centres' approach speed decides
+                # whether the contact starts within this step (else the force is zero: skip it)
+                v2 = self.state.vel[b, j]
+                if ov < 0.0 and -ov >= 0.5 * dt * ti.abs((v2 - v1).dot(un)):
+                    touching = False
+                    ov = -1.0
+            else:
+                v2 = self.state.vel[b, j]
+        if touching:
             cp = y1 + (r1 - 0.5 * ov) * un       # common application point
-            vr = (self.state.vel[b, j] + self.state.omega[b, j].cross(cp - x2)) - (
-                self.state.vel[b, i] + self.state.omega[b, i].cross(cp - x1))
-            m1 = self.state.mass[i]
+            vr = (v2 + self.state.omega[b, j].cross(cp - x2)) - (v1 + w1.cross(cp - x1))
             m2 = self.state.mass[j]
             meff = m1 * m2 / (m1 + m2)
             kf, cf, mu = self.pair_law(i, j)
@@ -316,10 +335,18 @@ class Simulation(NeighbourListsMixin, DiagnosticsMixin):
                 fo = ti.Vector([0.0, 0.0, 0.0])
                 to = ti.Vector([0.0, 0.0, 0.0])
                 if self.state.alive[i]:
+                    x1 = self.state.pos[bb, i]
+                    a1 = ti.Vector([0.0, 0.0, 0.0])
+                    if ti.static(self.has_rods):
+                        a1 = self.state.shaft[bb, i]
+                    v1 = self.state.vel[bb, i]
+                    w1 = self.state.omega[bb, i]
+                    r1 = self.state.radius[i]
+                    m1 = self.state.mass[i]
                     for k in range(nb.own_start[c, i], nb.count[c, i]):
                         j = nb.idx[c, i, k]
                         if self.state.alive[j]:
-                            f1, t1 = self.pair_contact(i, j, bb, c, k, nb, dt)
+                            f1, t1 = self.pair_contact(i, j, bb, c, k, nb, dt, x1, a1, v1, w1, r1, m1)
                             fo += f1
                             to += t1
                         else:

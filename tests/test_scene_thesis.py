@@ -9,6 +9,7 @@ import pytest
 import scenes
 from analysis.rods import mean_angle_with_horizontal, rod_axis_from_quaternion
 from scenes import cereal_box, cereal_convection, rods_box, rods_periodic, shape_segregation
+from taichi_dem.cli import main as cli_main
 from taichi_dem.runner import run_scene
 
 THESIS_SCENES = ("cereal_box", "cereal_convection", "rods_box", "rods_periodic", "shape_segregation")
@@ -41,6 +42,25 @@ def cached_fills(monkeypatch):
 
     monkeypatch.setattr(cereal_box, "fill_spheres_in_slabs", fill)
     monkeypatch.setattr(cereal_convection, "fill_spheres_in_slabs", fill)
+
+
+def _analyze(path, capsys, *extra):
+    """``taichi-dem analyze`` on a run file: exit 0 and its JSON line."""
+    capsys.readouterr()
+    assert cli_main(["analyze", str(path), "--json", "--no-plots", *extra]) == 0
+    import json
+    return json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+
+
+def _quick(scene, tmp_path, capsys, keys):
+    """Run the quick preset into a file; ``taichi-dem analyze`` reports the same metrics as the run."""
+    path = tmp_path / f"{scene}.h5"
+    r = run_scene(scene, "quick", progress=False, out=str(path))
+    m = _analyze(path, capsys)
+    for k in keys:
+        assert m[k] == pytest.approx(r[k], nan_ok=True), k
+    assert m["frames"] >= 2
+    return r
 
 
 def _build(scene, preset, seed=0):
@@ -140,9 +160,9 @@ def test_rod_initial_states():
 
 # --------------------------------------------------------------------------- quick runs (Taichi)
 
-def test_cereal_box_quick(ti_f32):
+def test_cereal_box_quick(ti_f32, tmp_path, capsys):
     v, model = _build("cereal_box", "quick")
-    r = run_scene("cereal_box", "quick", progress=False)
+    r = _quick("cereal_box", tmp_path, capsys, ("mini_fraction", "bed_height", "settling_percent"))
     fill_top = float(np.max(model.particles.position[:, 2] + model.particles.radius))
     f0 = np.array(r["initial_mini_fraction"])
     f1 = np.array(r["mini_fraction"])
@@ -157,8 +177,8 @@ def test_cereal_box_quick(ti_f32):
     assert 0.9 < r["settling_percent"] / 100 < 1.2
 
 
-def test_cereal_convection_quick(ti_f32):
-    r = run_scene("cereal_convection", "quick", progress=False)
+def test_cereal_convection_quick(ti_f32, tmp_path, capsys):
+    r = _quick("cereal_convection", tmp_path, capsys, ("time_to_surface", "short_walls_vz", "centre_vz"))
     assert 0.05 < r["n_particles_tracer"] / r["n_particles"] < 0.25
     assert 0.02 < r["bed_height"] < 0.1
     for k in ("large_walls_vz", "short_walls_vz", "centre_vz"):
@@ -168,8 +188,8 @@ def test_cereal_convection_quick(ti_f32):
     assert math.isnan(r["time_to_surface"]) and r["time_to_surface_lower_bound"] == pytest.approx(0.2)
 
 
-def test_rods_box_quick(ti_f32):
-    r = run_scene("rods_box", "quick", progress=False)
+def test_rods_box_quick(ti_f32, tmp_path, capsys):
+    r = _quick("rods_box", tmp_path, capsys, ("mean_angle", "bottom_layers_mean_angle"))
     assert r["initial_mean_angle"] < 2.0 and r["initial_bottom_layers_mean_angle"] < 2.0
     assert 0.0 <= r["mean_angle"] <= 90.0 and 0.0 <= r["bottom_layers_mean_angle"] <= 90.0
     assert r["mean_angle"] > r["initial_mean_angle"]        # 3 g shakes the top of the lattice loose
@@ -177,8 +197,8 @@ def test_rods_box_quick(ti_f32):
     assert 0.02 < r["centre_of_mass_height"] < 0.2
 
 
-def test_rods_periodic_quick(ti_f32):
-    r = run_scene("rods_periodic", "quick", progress=False)
+def test_rods_periodic_quick(ti_f32, tmp_path, capsys):
+    r = _quick("rods_periodic", tmp_path, capsys, ("vor", "peak_fluctuant_energy", "regime"))
     assert r["initial_bottom_layers_mean_angle"] < 2.0
     assert 0.0 <= r["bottom_layers_mean_angle"] <= 90.0 and 0.0 <= r["vor"] <= 1.0
     assert np.isfinite(r["peak_fluctuant_energy"]) and r["peak_fluctuant_energy"] > 0
@@ -186,10 +206,17 @@ def test_rods_periodic_quick(ti_f32):
     assert r["U_R"] < r["U_H"] < r["U_V"]                   # eq 3.5 for L < 3 D
     assert r["regime"] in ("horizontal", "vertical", "random")
     assert r["period"] == pytest.approx(0.192)
+    # the phase diagram of Fig 3.13 from the run file: the run's point, E_K over the barriers of eq 3.3-3.4
+    pytest.importorskip("matplotlib")
+    png = tmp_path / "phase.png"
+    pd = _analyze(tmp_path / "rods_periodic.h5", capsys, "--phase-diagram", str(png))
+    (pt,) = pd["points"]
+    assert pt["ek_over_ur"] == pytest.approx(r["ek_over_ur"]) and pt["ek_over_uv"] == pytest.approx(r["ek_over_uv"])
+    assert pt["regime"] == r["regime"] and png.stat().st_size > 1000
 
 
-def test_shape_segregation_quick(ti_f32):
-    r = run_scene("shape_segregation", "quick", progress=False)
+def test_shape_segregation_quick(ti_f32, tmp_path, capsys):
+    r = _quick("shape_segregation", tmp_path, capsys, ("vsr", "vsr_mean", "top_half_long_fraction"))
     assert np.isfinite(r["vsr"]) and 0.5 < r["vsr"] < 2.0
     assert np.isfinite(r["initial_vsr"]) and 0.7 < r["initial_vsr"] < 1.4   # poured mixed
     assert np.isfinite(r["vsr_mean"]) and r["vsr_window"] == pytest.approx([0.05, 0.15], abs=2e-3)
