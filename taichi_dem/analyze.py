@@ -98,7 +98,7 @@ def phase_diagram(paths, out_png: str, json_only: bool = False) -> int:
     ax.set_yscale("log")
     for lim, v in ((ax.set_xlim, pts["x"]), (ax.set_ylim, pts["y"])):   # the boundaries at 1 in view
         v = np.asarray(v, float)[np.isfinite(v) & (np.asarray(v, float) > 0)]
-        lo, hi = (min(0.5, 0.5 * v.min()), max(2.0, 2.0 * v.max())) if len(v) else (0.1, 10.0)
+        lo, hi = (min(0.5, 0.5 * v.min()), max(2.0, 4.0 * v.max())) if len(v) else (0.1, 10.0)
         lim(lo, hi)
     ax.figure.tight_layout()
     ax.figure.savefig(out_png, dpi=110)

@@ -52,7 +52,7 @@ class DiagnosticsMixin:
                 for e in ti.static(range(self.n_ends)):
                     end, active = self.shaft_end(i, b, x, e)
                     if active:
-                        for wi in ti.static(range(self.n_walls)):
+                        for wi in range(ti.static(self.n_walls)):
                             gap, n_, moves = self.wall_gap(wi, end, off)
                             ov = r - gap
                             if ov > 0.0:

@@ -9,7 +9,8 @@ Per step (two parallel loops over particles in one kernel launch, reading buffer
     for each particle i (parallel), pair pass:
         for each neighbour j > i (i owns the pair): closest shaft points (§1.1), contact force
             (eq 1.3-1.7, contact.py) -> force on j and common application point in i's slot;
-            spheres: i's own share summed on the fly
+            spheres: j's torque instead of the point, i's own share summed on the fly, and pairs
+            whose contact cannot start within the step skipped
     for each particle i (parallel), motion pass:
         F = m g + own share, T = own torque; gather the pairs owned by lower neighbours (+f)
         for each wall and shaft end: wall contact (§1.2) with the wall's velocity
@@ -80,7 +81,10 @@ class Simulation(NeighbourListsMixin, DiagnosticsMixin):
         # Rods keep the plain gather: with the shaft geometry inlined, the summed variant trips an
         # assertion in LLVM 15's SLP vectorizer inside Taichi 1.7.4 (f64).
         self.own_sums = not self.has_rods
-        self.steps_per_launch = int(steps_per_launch if steps_per_launch else 4)
+        # fused steps save launches but multiply the compile time (4 steps: 2-3x for spheres, ~10x for
+        # rods): only where launches are what costs, i.e. large sphere scenes
+        self.steps_per_launch = int(steps_per_launch if steps_per_launch else
+                                    (1 if self.serial or self.has_rods else 4))
         self.time_origin = 0.0
         self.clamp_normal = bool(model.contact.clamp_normal)
         self.n_ends = 2 if self.has_rods else 1
@@ -110,6 +114,14 @@ class Simulation(NeighbourListsMixin, DiagnosticsMixin):
                      (self.wmu, wmu)):
             f.from_numpy(np.asarray(v, npdt))
         self.wall_xi = ti.Vector.field(3, self.real, shape=(self.n, max(1, self.n_wall_slots)))
+        npl = max(1, len(self.planes))
+        self.plane_point = ti.Vector.field(3, self.real, shape=npl)
+        self.plane_normal = ti.Vector.field(3, self.real, shape=npl)
+        self.plane_moves = ti.field(ti.i32, shape=npl)
+        if self.planes:
+            self.plane_point.from_numpy(np.array([p[0] for p in self.planes], npdt))
+            self.plane_normal.from_numpy(np.array([p[1] for p in self.planes], npdt))
+            self.plane_moves.from_numpy(np.array([int(p[2]) for p in self.planes], np.int32))
         self.wall_xi.fill(0)
         self.flag = ti.field(ti.i32, shape=())   # bit 0: rebuild needed, bit 1: non-finite value seen
         # --- neighbour search ----------------------------------------------------------
@@ -229,7 +241,6 @@ class Simulation(NeighbourListsMixin, DiagnosticsMixin):
         f1 = ti.Vector([0.0, 0.0, 0.0])
         t1 = ti.Vector([0.0, 0.0, 0.0])
         touching = d2 < reach * reach
-        dist = 0.0
         un = ti.Vector([0.0, 0.0, 1.0])   # coincident shafts: push apart along z, deterministic
         v2 = ti.Vector([0.0, 0.0, 0.0])
         if touching:
@@ -237,15 +248,14 @@ class Simulation(NeighbourListsMixin, DiagnosticsMixin):
             ov = r1 + r2 - dist
             if dist > 1e-9 * (r1 + r2):
                 un = dv / dist
+            v2 = self.state.vel[b, j]
             if ti.static(not self.has_rods):
                 # spheres: spin adds nothing along the normal, so the centres' approach speed decides
-                # whether the contact starts within this step (else the force is zero: skip it)
-                v2 = self.state.vel[b, j]
+                # whether a contact can start within this step (step_fraction_in_contact > 0); if not,
+                # its force is zero: skip it
                 if ov < 0.0 and -ov >= 0.5 * dt * ti.abs((v2 - v1).dot(un)):
                     touching = False
                     ov = -1.0
-            else:
-                v2 = self.state.vel[b, j]
         if touching:
             cp = y1 + (r1 - 0.5 * ov) * un       # common application point
             vr = (v2 + self.state.omega[b, j].cross(cp - x2)) - (v1 + w1.cross(cp - x1))
@@ -291,18 +301,20 @@ class Simulation(NeighbourListsMixin, DiagnosticsMixin):
         return f, torque
 
     @ti.func
-    def wall_gap(self, wi: ti.template(), end, off):
+    def wall_gap(self, wi, end, off):
         """Gap (m), inward normal and wall velocity flag of plane wi (wi = n_planes: the cylinder).
-        wi is a compile-time index: each wall's point and normal are constants in the code."""
+        A loop over wi at run time, not unrolled: unrolled walls (x 2 shaft ends x steps per launch)
+        tripled the compile time for a few per cent of speed."""
         gap = 0.0
         n_ = ti.Vector([0.0, 0.0, 1.0])
         moves = 0
-        if ti.static(wi < len(self.planes)):
-            n_ = ti.Vector(self.planes[wi][1])
-            p0 = ti.Vector(self.planes[wi][0])
-            if ti.static(self.vibrating and self.planes[wi][2]):
-                p0 += off
-                moves = 1
+        if wi < ti.static(len(self.planes)):
+            n_ = self.plane_normal[wi]
+            p0 = self.plane_point[wi]
+            if ti.static(self.vibrating):
+                if self.plane_moves[wi]:
+                    p0 += off
+                    moves = 1
             gap = plane_gap(end, p0, n_)
         else:
             if ti.static(self.has_cylinder):
@@ -400,7 +412,7 @@ class Simulation(NeighbourListsMixin, DiagnosticsMixin):
                 for e in ti.static(range(self.n_ends)):
                     end, active = self.shaft_end(i, b, x, e)
                     if active:
-                        for wi in ti.static(range(self.n_walls)):
+                        for wi in range(ti.static(self.n_walls)):
                             gap, n_, moves = self.wall_gap(wi, end, off)
                             slot = wi * ti.static(self.n_ends) + e
                             if gap < 1.05 * r:
