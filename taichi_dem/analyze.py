@@ -82,7 +82,7 @@ def phase_diagram(paths, out_png: str, json_only: bool = False) -> int:
         rows.append(dict(run=path, label=f"{a.get('preset') or ''} {res['sim_time']:.0f}s".strip(),
                          D=cfg["diameter"], L=cfg["length"], rho=cfg["density"], gamma=cfg["peak_acceleration"],
                          peak_ek=res["peak_fluctuant_energy"], vor=res["vor"],
-                         bottom_layers_mean_angle=res["bottom_layers_mean_angle"], regime=res["regime"]))
+                         bottom_layers_mean_angle=res["bottom_layers_mean_angle"]))
     pts = phase_diagram_points([r["peak_ek"] for r in rows], np.array([r["D"] for r in rows]),
                                np.array([r["L"] for r in rows]), np.array([r["rho"] for r in rows]),
                                vor=[r["vor"] for r in rows], labels=[r["label"] for r in rows])
@@ -102,8 +102,9 @@ def phase_diagram(paths, out_png: str, json_only: bool = False) -> int:
         lim(lo, hi)
     ax.figure.tight_layout()
     ax.figure.savefig(out_png, dpi=110)
-    for r, x, y in zip(rows, pts["x"], pts["y"]):
-        r["ek_over_ur"], r["ek_over_uv"] = float(x), float(y)
+    for r, x, y, reg in zip(rows, pts["x"], pts["y"], pts["regime"]):
+        # recomputed from the configuration (D, L, rho) and the peak energy, not copied from the run
+        r["ek_over_ur"], r["ek_over_uv"], r["regime"] = float(x), float(y), str(reg)
     if not json_only:
         for r in rows:
             print(f"{r['label']:20s} L {r['L'] * 1e3:5.1f} mm  Gamma {r['gamma']:4.1f}  E/U_R {r['ek_over_ur']:8.3g}  "
