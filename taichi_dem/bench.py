@@ -27,7 +27,9 @@ def run_bench(settle: int = 20000, shake: int = 20000, arch: str = "cpu", precis
     values = scene.resolve("peers", {"settle_time": settle * dt, "shake_time": shake * dt, "dt": dt})
     model = scene.build(values, np.random.default_rng(seed))
     t0 = time.perf_counter()
-    sim = Simulation(model, steps_per_launch=steps_per_launch, force_rod_code=rod_feature)
+    # --steps-per-launch asks for the launch path (one launch per steps_per_launch steps)
+    sim = Simulation(model, steps_per_launch=steps_per_launch, force_rod_code=rod_feature,
+                     persistent=None if steps_per_launch is None else False)
     sim.step(sim.steps_per_launch)
     compile_s = time.perf_counter() - t0
     probes = {}
@@ -56,7 +58,8 @@ def run_bench(settle: int = 20000, shake: int = 20000, arch: str = "cpu", precis
     out = dict(particle_steps_per_s=model.particles.n * (total - sim.steps_per_launch) / wall,
                n_particles=model.particles.n, steps=total, settle=settle, shake=shake, wall_time=wall,
                compile_time=compile_s, arch=arch, precision=precision, threads=threads,
-               steps_per_launch=sim.steps_per_launch, rebuilds=sim.rebuilds, rod_feature=rod_feature,
+               steps_per_launch=None if sim.persistent else sim.steps_per_launch,
+               persistent=sim.persistent, workers=sim.workers, rebuilds=sim.rebuilds, rod_feature=rod_feature,
                bed_top_max=float(z.max()), bed_top_p99=float(np.percentile(z, 99)))
     for tp, e in probes.items():
         out[f"kinetic_energy_at_{tp:g}s"] = e

@@ -49,6 +49,16 @@ class NeighbourStore:
         self.count.fill(0)
         self.own_start.fill(0)
 
+    def copy_lists_from(self, other: "NeighbourStore"):
+        """Counts, lists, reverse slots and springs of a smaller store (both copies)."""
+        k = other.capacity
+        for name in ("idx", "rev", "xi"):
+            a = getattr(self, name).to_numpy()
+            a[:, :, :k] = getattr(other, name).to_numpy()
+            getattr(self, name).from_numpy(a)
+        for name in ("count", "own_start"):
+            getattr(self, name).from_numpy(getattr(other, name).to_numpy())
+
     def pairs(self, c: int) -> set:
         """Unordered pairs (i, j), i < j, in copy c of the lists (NumPy, for tests)."""
         idx, cnt = self.idx.to_numpy()[c], self.count.to_numpy()[c]
@@ -120,25 +130,40 @@ class CellGrid:
         self.cell_fill.fill(0)
 
     @ti.func
+    def bin_particle(self, pos: ti.template(), b, i):
+        """Sort step 1 for particle i: its cell, counted."""
+        c = self.cell_index(self.cell_coord(pos[b, i]))
+        self.particle_cell[i] = c
+        ti.atomic_add(self.cell_count[c], 1)
+
+    @ti.func
+    def prefix_cells(self):
+        """Sort step 2, serial (a while loop is never parallelised): cell starts from the counts; the
+        counters are cleared as they are read, so they are zero for the next sort."""
+        self.cell_start[0] = 0
+        c = 1
+        while c <= self.ncell:
+            self.cell_start[c] = self.cell_start[c - 1] + self.cell_count[c - 1]
+            self.cell_count[c - 1] = 0
+            self.cell_fill[c - 1] = 0
+            c += 1
+
+    @ti.func
+    def place_particle(self, i):
+        """Sort step 3 for particle i: its slot in the cell-ordered id array."""
+        c = self.particle_cell[i]
+        slot = self.cell_start[c] + ti.atomic_add(self.cell_fill[c], 1)
+        self.sorted_ids[slot] = i
+
+    @ti.func
     def count_sort(self, pos: ti.template(), b, n):
-        """Counting sort of particles 0..n-1 at pos[b, i] into cells (three parallel loops: call it at a
-        kernel's top level). The counters are zero on entry (fields start at zero, the prefix loop
-        clears what it has read), which saves a clearing pass (each loop costs a dispatch)."""
+        """Counting sort of particles 0..n-1 at pos[b, i] into cells (two parallel loops and a serial
+        one: call it at a kernel's top level). The counters are zero on entry (fields start at zero,
+        the prefix step clears what it has read), which saves a clearing pass."""
         ti.loop_config(serialize=ti.static(self.serial))
         for i in range(n):
-            c = self.cell_index(self.cell_coord(pos[b, i]))
-            self.particle_cell[i] = c
-            ti.atomic_add(self.cell_count[c], 1)
-        ti.loop_config(serialize=True)
-        for c in range(self.ncell + 1):
-            if c == 0:
-                self.cell_start[0] = 0
-            else:
-                self.cell_start[c] = self.cell_start[c - 1] + self.cell_count[c - 1]
-                self.cell_count[c - 1] = 0
-                self.cell_fill[c - 1] = 0
+            self.bin_particle(pos, b, i)
+        self.prefix_cells()
         ti.loop_config(serialize=ti.static(self.serial))
         for i in range(n):
-            c = self.particle_cell[i]
-            slot = self.cell_start[c] + ti.atomic_add(self.cell_fill[c], 1)
-            self.sorted_ids[slot] = i
+            self.place_particle(i)

@@ -195,7 +195,7 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--arch", default="cpu", choices=("cpu", "cuda", "vulkan"))
     b.add_argument("--precision", default="f32", choices=("f32", "f64"))
     b.add_argument("--threads", type=int, default=None)
-    b.add_argument("--steps-per-launch", type=int, default=None, help="steps fused in one kernel call")
+    b.add_argument("--steps-per-launch", type=int, default=None, help="use the launch path (GPU style: two parallel loops a step) with this many steps fused per kernel call, instead of the CPU persistent kernel")
     b.add_argument("--rod-feature", action="store_true", help="compile the rod code paths although unused")
     b.add_argument("--json", action="store_true")
     i = sub.add_parser("ibbm", help="inelastic bouncing ball model (thesis Fig 3.9)")

@@ -41,102 +41,119 @@ class NeighbourListsMixin:
         Returns (largest true count, one-sided entries)."""
         self.flag[None] = 0
         if ti.static(self.periodic != (None, None)):
-            self.wrap_positions(b)
+            ti.loop_config(serialize=ti.static(self.serial))
+            for i in range(self.n):
+                self.wrap_position(i, b)
         self.grid.count_sort(self.state.pos, b, self.n)
         new.max_count[None] = 0
-        sx, sy, sz = ti.static(self.grid.stencil)
-        ox, oy, oz = ti.static(self.grid.offsets[0][0], self.grid.offsets[1][0], self.grid.offsets[2][0])
-        ti.loop_config(serialize=ti.static(self.serial))
-        for i in range(self.n):
-            cnt = 0
-            if self.state.alive[i]:
-                c0 = self.grid.cell_coord(self.state.pos[b, i])
-                for o in range(sx * sy * sz):
-                    c = c0 + ti.Vector([o // (sy * sz) + ox, (o // sz) % sy + oy, o % sz + oz])
-                    ok = True
-                    for k in ti.static(range(3)):
-                        if ti.static(self.is_periodic[k]):
-                            c[k] = c[k] % self.grid.dims[k]
-                        elif c[k] < 0 or c[k] >= self.grid.dims[k]:
-                            ok = False
-                    if ok:
-                        ci = self.grid.cell_index(c)
-                        for s in range(self.grid.cell_start[ci], self.grid.cell_start[ci + 1]):
-                            j = self.grid.sorted_ids[s]
-                            if j != i and self.state.alive[j] and self.pair_in_range(i, j, b):
-                                if cnt < new.capacity:
-                                    new.idx[dst, i, cnt] = j
-                                cnt += 1
-            ti.atomic_max(new.max_count[None], cnt)
-            m = ti.min(cnt, new.capacity)
-            new.count[dst, i] = m
-            # insertion sort by neighbour id: summation order independent of threads
-            for a in range(1, m):
-                v = new.idx[dst, i, a]
-                q = a - 1
-                while q >= 0:
-                    if new.idx[dst, i, q] <= v:
-                        break
-                    new.idx[dst, i, q + 1] = new.idx[dst, i, q]
-                    q -= 1
-                new.idx[dst, i, q + 1] = v
-            h = 0
-            while h < m:
-                if new.idx[dst, i, h] > i:
-                    break
-                h += 1
-            new.own_start[dst, i] = h
-            # carry the tangential springs of persisting owned pairs (both lists sorted)
-            po = old.own_start[src, i]
-            no = old.count[src, i]
-            for a in range(h, m):
-                j = new.idx[dst, i, a]
-                while po < no:
-                    if old.idx[src, i, po] >= j:
-                        break
-                    po += 1
-                found = False
-                if po < no:
-                    if old.idx[src, i, po] == j:
-                        found = True
-                if found:
-                    new.xi[dst, i, a] = old.xi[src, i, po]
-                else:
-                    new.xi[dst, i, a] = ti.Vector([0.0, 0.0, 0.0])
-            self.state.ref_pos[i] = self.state.pos[b, i]
-            self.state.ref_shaft[i] = self.state.shaft[b, i]
         new.missing[None] = 0
         ti.loop_config(serialize=ti.static(self.serial))
         for i in range(self.n):
-            for a in range(new.own_start[dst, i]):
-                j = new.idx[dst, i, a]
-                q = new.own_start[dst, j]
-                cj = new.count[dst, j]
-                while q < cj:
-                    if new.idx[dst, j, q] >= i:
-                        break
-                    q += 1
-                if q < cj and new.idx[dst, j, q] == i:
-                    new.rev[dst, i, a] = q
-                else:
-                    new.rev[dst, i, a] = -1
-                    ti.atomic_add(new.missing[None], 1)
+            self.build_list_of(i, old, new, src, dst, b)
+        ti.loop_config(serialize=ti.static(self.serial))
+        for i in range(self.n):
+            self.link_reverse_of(i, new, dst)
         return ti.math.ivec2(new.max_count[None], new.missing[None])
 
     @ti.func
-    def wrap_positions(self, b):
-        ti.loop_config(serialize=ti.static(self.serial))
-        for i in range(self.n):
-            x = self.state.pos[b, i]
-            for k in ti.static(range(2)):
-                if ti.static(self.is_periodic[k]):
-                    o = ti.static(self.periodic_origin[k])
-                    L = ti.static(self.periodic[k])
-                    x[k] = o + (x[k] - o) - L * ti.floor((x[k] - o) / L)
-            self.state.pos[b, i] = x
+    def build_list_of(self, i, old: ti.template(), new: ti.template(), src, dst, b):
+        """Particle i's sorted neighbour list in copy ``dst`` of ``new`` from the cell sort (all
+        particles sorted), its tangential springs carried from copy ``src`` of ``old``; the true
+        count goes into ``new.max_count`` (atomic max)."""
+        sx, sy, sz = ti.static(self.grid.stencil)
+        ox, oy, oz = ti.static(self.grid.offsets[0][0], self.grid.offsets[1][0], self.grid.offsets[2][0])
+        cnt = 0
+        if self.state.alive[i]:
+            c0 = self.grid.cell_coord(self.state.pos[b, i])
+            for o in range(sx * sy * sz):
+                c = c0 + ti.Vector([o // (sy * sz) + ox, (o // sz) % sy + oy, o % sz + oz])
+                ok = True
+                for k in ti.static(range(3)):
+                    if ti.static(self.is_periodic[k]):
+                        c[k] = c[k] % self.grid.dims[k]
+                    elif c[k] < 0 or c[k] >= self.grid.dims[k]:
+                        ok = False
+                if ok:
+                    ci = self.grid.cell_index(c)
+                    for s in range(self.grid.cell_start[ci], self.grid.cell_start[ci + 1]):
+                        j = self.grid.sorted_ids[s]
+                        if j != i and self.state.alive[j] and self.pair_in_range(i, j, b):
+                            if cnt < new.capacity:
+                                new.idx[dst, i, cnt] = j
+                            cnt += 1
+        ti.atomic_max(new.max_count[None], cnt)
+        m = ti.min(cnt, new.capacity)
+        new.count[dst, i] = m
+        # insertion sort by neighbour id: summation order independent of threads
+        for a in range(1, m):
+            v = new.idx[dst, i, a]
+            q = a - 1
+            while q >= 0:
+                if new.idx[dst, i, q] <= v:
+                    break
+                new.idx[dst, i, q + 1] = new.idx[dst, i, q]
+                q -= 1
+            new.idx[dst, i, q + 1] = v
+        h = 0
+        while h < m:
+            if new.idx[dst, i, h] > i:
+                break
+            h += 1
+        new.own_start[dst, i] = h
+        # carry the tangential springs of persisting owned pairs (both lists sorted)
+        po = old.own_start[src, i]
+        no = old.count[src, i]
+        for a in range(h, m):
+            j = new.idx[dst, i, a]
+            while po < no:
+                if old.idx[src, i, po] >= j:
+                    break
+                po += 1
+            found = False
+            if po < no:
+                if old.idx[src, i, po] == j:
+                    found = True
+            if found:
+                new.xi[dst, i, a] = old.xi[src, i, po]
+            else:
+                new.xi[dst, i, a] = ti.Vector([0.0, 0.0, 0.0])
+        self.state.ref_pos[i] = self.state.pos[b, i]
+        self.state.ref_shaft[i] = self.state.shaft[b, i]
+
+    @ti.func
+    def link_reverse_of(self, i, new: ti.template(), dst):
+        """For each pair owned by a lower neighbour of i, the owner's slot (every list built); a pair
+        missing on the owner's side counts into ``new.missing``."""
+        for a in range(new.own_start[dst, i]):
+            j = new.idx[dst, i, a]
+            q = new.own_start[dst, j]
+            cj = new.count[dst, j]
+            while q < cj:
+                if new.idx[dst, j, q] >= i:
+                    break
+                q += 1
+            if q < cj and new.idx[dst, j, q] == i:
+                new.rev[dst, i, a] = q
+            else:
+                new.rev[dst, i, a] = -1
+                ti.atomic_add(new.missing[None], 1)
+
+    @ti.func
+    def wrap_position(self, i, b):
+        """Particle i back into the periodic cell (buffer b)."""
+        x = self.state.pos[b, i]
+        for k in ti.static(range(2)):
+            if ti.static(self.is_periodic[k]):
+                o = ti.static(self.periodic_origin[k])
+                L = ti.static(self.periodic[k])
+                x[k] = o + (x[k] - o) - L * ti.floor((x[k] - o) / L)
+        self.state.pos[b, i] = x
 
     def rebuild(self):
         """Wrap periodic positions, sort into cells and rebuild the neighbour lists (growing on overflow)."""
+        if self.persistent:
+            self._rebuild_persistent()
+            return
         b = self.state.buffer
         src, dst = self.nb_cur, 1 - self.nb_cur
         need, missing = (int(c) for c in self._build_lists(self.nb, self.nb, src, dst, b))
@@ -144,15 +161,37 @@ class NeighbourListsMixin:
             raise CapacityError(f"{missing} one-sided neighbour entries after a rebuild "
                                 "(internal error: the pair criterion must be symmetric)")
         if need > self.nb.capacity:
-            cap = int(max(need + 4, 1.5 * self.nb.capacity))
-            if cap * self.n > 2_000_000_000 // 32:
-                raise CapacityError(f"neighbour lists need {need} slots per particle for {self.n} particles: "
-                                    "too much memory; check for particles piled in one place")
-            bigger = NeighbourStore(self.n, cap, self.real)
+            bigger = self._bigger_store(need)
             self._build_lists(self.nb, bigger, src, dst, b)
             self.nb = bigger
             self.capacity_growths += 1
         self.nb_cur = dst
         self.rebuilds += 1
+
+    def _bigger_store(self, need: int) -> NeighbourStore:
+        cap = int(max(need + 4, 1.5 * self.nb.capacity))
+        if cap * self.n > 2_000_000_000 // 32:
+            raise CapacityError(f"neighbour lists need {need} slots per particle for {self.n} particles: "
+                                "too much memory; check for particles piled in one place")
+        return NeighbourStore(self.n, cap, self.real)
+
+    def _rebuild_persistent(self):
+        """:meth:`rebuild` by the workers of the persistent kernel (no other kernel compiled). On
+        overflow the lists and springs are copied into a bigger store and the rebuild repeated."""
+        for _ in range(8):
+            s, c, stop, done = (int(v) for v in self._run_steps(self.nb, self.nb_cur, self.state.buffer, self.dt,
+                                                                 self.step_count, self.dt, self.time_origin, 0, 1))
+            if stop == 4:
+                raise CapacityError("one-sided neighbour entries after a rebuild "
+                                    "(internal error: the pair criterion must be symmetric)")
+            if stop != 3:
+                self.nb_cur = c
+                self.rebuilds += done
+                return
+            bigger = self._bigger_store(int(self.nb.max_count[None]))
+            bigger.copy_lists_from(self.nb)
+            self.nb = bigger
+            self.capacity_growths += 1
+        raise CapacityError("neighbour lists kept overflowing after 8 growths")
 
     # ------------------------------------------------------------------ the step

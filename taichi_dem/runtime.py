@@ -18,12 +18,14 @@ _current: dict | None = None
 
 
 def init(arch: str = "cpu", precision: str = "f32", threads: int | None = None,
-         debug: bool = False, offline_cache: bool = True, random_seed: int = 0) -> dict:
+         debug: bool = False, offline_cache: bool = True, random_seed: int = 0, fast_math: bool = True) -> dict:
     """Initialise (or re-initialise) Taichi.
 
     arch: ``cpu`` (default), ``cuda``, ``vulkan`` or ``metal``.
     precision: ``f32`` (default) or ``f64`` for every float field and kernel.
     threads: CPU threads (default: all cores, or ``TAICHI_DEM_THREADS``).
+    fast_math: False keeps IEEE evaluation order (no reassociation), so that the same formula gives
+    the same bits in every kernel it is inlined into (tests comparing code paths bit for bit).
     Returns the options in force. Raises ``ValueError`` on an unknown arch or
     precision and ``RuntimeError`` when the backend is not available here.
     """
@@ -35,7 +37,7 @@ def init(arch: str = "cpu", precision: str = "f32", threads: int | None = None,
     if threads is None and os.environ.get("TAICHI_DEM_THREADS"):
         threads = int(os.environ["TAICHI_DEM_THREADS"])
     opts = dict(arch=arch, precision=precision, threads=threads, debug=debug,
-                offline_cache=offline_cache, random_seed=random_seed)
+                offline_cache=offline_cache, random_seed=random_seed, fast_math=fast_math)
     if _current == opts:
         return opts
     if _current is not None:
@@ -47,7 +49,13 @@ def init(arch: str = "cpu", precision: str = "f32", threads: int | None = None,
         debug=debug,
         offline_cache=offline_cache,
         random_seed=random_seed,
+        fast_math=fast_math,
         log_level=ti.WARN,
+        # Taichi's CFG pass (store forwarding across control flow) doubled the compile time of the
+        # persistent step kernel (bed: 5.3 s -> 2.9 s without it, rods 8.8 s -> 4.0 s); LLVM's own
+        # passes do that work: stepping was as fast or faster without it (bed, pouring: 1.9e7 vs
+        # 2.0-2.2e7 particle-steps/s, same sitting)
+        cfg_optimization=False,
     )
     if threads is not None and arch == "cpu":
         kwargs["cpu_max_num_threads"] = int(threads)

@@ -1,9 +1,11 @@
 """The DEM step, written down once.
 
-Per step (two parallel loops over particles in one kernel launch, reading buffer b and writing 1 - b;
-``steps_per_launch`` steps are fused per launch)::
+Per step (two passes over the particles, reading buffer b and writing 1 - b). On the CPU one launch
+of the persistent kernel (persistent.py) runs many steps and the rebuilds between them, its workers
+separated by barriers; on a GPU (or with ``TAICHI_DEM_PERSISTENT=0``) each pass is a parallel loop,
+``steps_per_launch`` steps per launch and the rebuild its own launch::
 
-    if some particle may have moved more than skin/2 since the last build:   # host, between launches
+    if some particle may have moved more than skin/2 since the last build:
         wrap periodic positions; cell sort (count -> prefix sum -> scatter);
         rebuild the sorted neighbour lists, carry the tangential springs      # neighbours.py
     for each particle i (parallel), pair pass:
@@ -38,15 +40,17 @@ from .geometry import PARALLEL_SIN2, segment_closest_params
 from .integrate import is_finite, quat_axis, quat_rotate, symmetric_top_omega
 from .model import Model
 from .neighbours import CapacityError, NeighbourListsMixin  # noqa: F401  (re-exported)
+from .persistent import PersistentStepMixin, persistent_wanted
 from .state import State
 from .walls import cylinder_gap, plane_gap
 
 
 @ti.data_oriented
-class Simulation(NeighbourListsMixin, DiagnosticsMixin):
+class Simulation(NeighbourListsMixin, PersistentStepMixin, DiagnosticsMixin):
     """A :class:`Model` on Taichi fields. Call :func:`taichi_dem.runtime.init` first."""
 
-    def __init__(self, model: Model, steps_per_launch: int | None = None, force_rod_code: bool = False):
+    def __init__(self, model: Model, steps_per_launch: int | None = None, force_rod_code: bool = False,
+                 persistent: bool | None = None):
         if runtime.current() is None:
             raise RuntimeError("call taichi_dem.runtime.init() before building a Simulation")
         model.validate()
@@ -85,6 +89,16 @@ class Simulation(NeighbourListsMixin, DiagnosticsMixin):
         # rods): only where launches are what costs, i.e. large sphere scenes
         self.steps_per_launch = int(steps_per_launch if steps_per_launch else
                                     (1 if self.serial or self.has_rods else 4))
+        # CPU: many steps per launch, workers separated by barriers (persistent.py); the launch path
+        # above stays for GPUs and as the fallback
+        on_cpu = runtime.current()["arch"] == "cpu"
+        self.persistent = persistent_wanted(on_cpu, persistent)
+        threads = int(ti.lang.impl.current_cfg().cpu_max_num_threads) if on_cpu else 1
+        self.workers = 1 if self.serial else max(1, threads)
+        self.max_steps_per_launch = int(min(20000, max(16, 2_000_000 // max(1, self.n))))   # ~1 s
+        self.sync = ti.field(ti.i32, shape=())
+        self.probe_fail = ti.field(ti.i32, shape=())
+        self.run_info = ti.field(ti.i32, shape=4)
         self.time_origin = 0.0
         self.clamp_normal = bool(model.contact.clamp_normal)
         self.n_ends = 2 if self.has_rods else 1
@@ -139,6 +153,11 @@ class Simulation(NeighbourListsMixin, DiagnosticsMixin):
         self.nb = NeighbourStore(self.n, cap, self.real)
         self.nb_cur = 0
         self.capacity_growths = 0
+        if self.persistent and not self.workers_run_together():
+            import warnings
+            warnings.warn("taichi-dem: Taichi's thread pool did not run the step workers concurrently; "
+                          "using one kernel launch per step instead (slower)", RuntimeWarning)
+            self.persistent = False
         self.rebuild()
 
     # ------------------------------------------------------------------ set-up helpers
@@ -324,6 +343,12 @@ class Simulation(NeighbourListsMixin, DiagnosticsMixin):
         return gap, n_, moves
 
     @ti.func
+    def time_at(self, step, dt64, t0):
+        """Time (s, f64) of step number ``step``: the host's ``step_count * dt + time_origin``, the
+        same operations, so every path sees the same container phase to the bit."""
+        return ti.cast(step, ti.f64) * dt64 + t0
+
+    @ti.func
     def container_phase(self, t):
         """Container displacement and velocity vectors at time t (s, f64) for the vibration."""
         off = ti.Vector([0.0, 0.0, 0.0])
@@ -338,37 +363,46 @@ class Simulation(NeighbourListsMixin, DiagnosticsMixin):
         return off, vel
 
     @ti.kernel
-    def _advance(self, nb: ti.template(), c: ti.i32, b: ti.i32, dt: float, t: ti.f64, ksteps: ti.template()):
+    def _advance(self, nb: ti.template(), c: ti.i32, b: ti.i32, dt: float, step0: ti.i64, dt64: ti.f64,
+                 t0: ti.f64, ksteps: ti.template()):
+        """``ksteps`` steps, two parallel loops each (the launch path: GPUs, and CPUs without the
+        persistent kernel of persistent.py)."""
         for sub in ti.static(range(ksteps)):
             bb = (b + sub) % 2
-            off, wall_vel = self.container_phase(t + sub * ti.cast(dt, ti.f64))
+            off, wall_vel = self.container_phase(self.time_at(step0 + sub, dt64, t0))
             ti.loop_config(serialize=ti.static(self.serial))
             for i in range(self.n):
-                fo = ti.Vector([0.0, 0.0, 0.0])
-                to = ti.Vector([0.0, 0.0, 0.0])
-                if self.state.alive[i]:
-                    x1 = self.state.pos[bb, i]
-                    a1 = ti.Vector([0.0, 0.0, 0.0])
-                    if ti.static(self.has_rods):
-                        a1 = self.state.shaft[bb, i]
-                    v1 = self.state.vel[bb, i]
-                    w1 = self.state.omega[bb, i]
-                    r1 = self.state.radius[i]
-                    m1 = self.state.mass[i]
-                    for k in range(nb.own_start[c, i], nb.count[c, i]):
-                        j = nb.idx[c, i, k]
-                        if self.state.alive[j]:
-                            f1, t1 = self.pair_contact(i, j, bb, c, k, nb, dt, x1, a1, v1, w1, r1, m1)
-                            fo += f1
-                            to += t1
-                        else:
-                            nb.result[i, k][6] = -1.0
-                if ti.static(self.own_sums):
-                    nb.own_force[i] = fo
-                    nb.own_torque[i] = to
+                self.pair_pass(i, nb, c, bb, dt)
             ti.loop_config(serialize=ti.static(self.serial))
             for i in range(self.n):
                 self.advance_particle(i, nb, c, bb, dt, off, wall_vel, ksteps)
+
+    @ti.func
+    def pair_pass(self, i, nb: ti.template(), c, b, dt):
+        """The pairs particle i owns (j > i), from buffer b: results into ``nb.result``; for spheres
+        also i's own share of force and torque."""
+        fo = ti.Vector([0.0, 0.0, 0.0])
+        to = ti.Vector([0.0, 0.0, 0.0])
+        if self.state.alive[i]:
+            x1 = self.state.pos[b, i]
+            a1 = ti.Vector([0.0, 0.0, 0.0])
+            if ti.static(self.has_rods):
+                a1 = self.state.shaft[b, i]
+            v1 = self.state.vel[b, i]
+            w1 = self.state.omega[b, i]
+            r1 = self.state.radius[i]
+            m1 = self.state.mass[i]
+            for k in range(nb.own_start[c, i], nb.count[c, i]):
+                j = nb.idx[c, i, k]
+                if self.state.alive[j]:
+                    f1, t1 = self.pair_contact(i, j, b, c, k, nb, dt, x1, a1, v1, w1, r1, m1)
+                    fo += f1
+                    to += t1
+                else:
+                    nb.result[i, k][6] = -1.0
+        if ti.static(self.own_sums):
+            nb.own_force[i] = fo
+            nb.own_torque[i] = to
 
     @ti.func
     def advance_particle(self, i, nb: ti.template(), c, b, dt, off, wall_vel, ksteps: ti.template()):
@@ -477,13 +511,17 @@ class Simulation(NeighbourListsMixin, DiagnosticsMixin):
         return tuple(z * c for c in self.vib_dir), tuple(vz * c for c in self.vib_dir)
 
     def step(self, n: int = 1):
-        """Advance ``n`` steps (``steps_per_launch`` per kernel call). Raises FloatingPointError on a
-        non-finite value, naming the first offending particle."""
+        """Advance ``n`` steps (CPU: up to ``max_steps_per_launch`` per kernel launch, else
+        ``steps_per_launch``). Raises FloatingPointError on a non-finite value, naming the first
+        offending particle."""
+        if self.persistent:
+            self._step_persistent(n)
+            return
         done = 0
         while done < n:
             k = self.steps_per_launch if n - done >= self.steps_per_launch else 1
             b = self.state.buffer
-            self._advance(self.nb, self.nb_cur, b, self.dt, self.time, k)
+            self._advance(self.nb, self.nb_cur, b, self.dt, self.step_count, self.dt, self.time_origin, k)
             if k % 2:
                 self.state.buffer = 1 - b
             self.step_count += k
@@ -494,3 +532,24 @@ class Simulation(NeighbourListsMixin, DiagnosticsMixin):
                 if flag >= 2:
                     raise FloatingPointError(self._nonfinite_message())
                 self.rebuild()
+
+    def _step_persistent(self, n: int):
+        done = 0
+        while done < n:
+            m = min(n - done, self.max_steps_per_launch)
+            b = self.state.buffer
+            s, c, stop, rebuilt = (int(v) for v in self._run_steps(self.nb, self.nb_cur, b, self.dt, self.step_count,
+                                                                    self.dt, self.time_origin, m, 0))
+            self.state.buffer = b ^ (s & 1)
+            self.nb_cur = c
+            self.rebuilds += rebuilt
+            self.step_count += s
+            self.time = self.step_count * self.dt + self.time_origin
+            done += s
+            if stop == 2:
+                raise FloatingPointError(self._nonfinite_message())
+            if stop == 3:          # the lists outgrew the store: the host rebuild grows it
+                self.rebuild()
+            elif stop == 4:
+                raise CapacityError("one-sided neighbour entries after a rebuild "
+                                    "(internal error: the pair criterion must be symmetric)")

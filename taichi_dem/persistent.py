@@ -1,0 +1,179 @@
+"""Many steps per kernel launch on the CPU: one worker per pool thread, spin barriers between phases.
+
+Why. Taichi 1.7.4 runs a CPU parallel loop as one static chunk per pool thread and wakes the pool
+for every loop. Measured on the 2-core CI-like machine: 0.1-1 ms per parallel loop (thread wake-up
+in the VM), against ~1 ms of work per step for the 11 232-sphere ``bed``; a step has two loops and a
+rebuild five. So on the CPU ``Simulation.step(n)`` launches :meth:`_run_steps` once per (up to)
+``max_steps_per_launch`` steps: the outer loop has one iteration that works per pool thread (the
+first of each thread's chunk of ``CHUNK`` iterations), each worker owns interleaved blocks of
+``BLOCK`` particles, and the phases of a step (pair pass, motion pass) and of a neighbour rebuild
+(wrap and bin, prefix sum by worker 0, scatter, lists, reverse slots) are separated by a barrier on
+an atomic counter. The rebuild runs inside the launch when the skin criterion trips; the launch
+returns to the host only when the lists outgrow their capacity (the host grows the store), a value
+is non-finite, or the steps are done.
+
+The physics is the same code as the launch path (``pair_pass``, ``advance_particle``,
+``build_list_of``, ...), so both paths give the same trajectory bit for bit when they rebuild at the
+same steps (tested). A probe at set-up checks that the pool really runs the workers at the same
+time (else a barrier would wait forever); if not, or with ``TAICHI_DEM_PERSISTENT=0``, or on a GPU
+(no grid-wide barrier), the launch path is used.
+
+Cost of the design: a waiting worker spins, so a machine oversubscribed with other work slows it
+more than the launch path (use ``--threads 1`` there: one worker, no barriers, no pool at all).
+"""
+
+import os
+
+import taichi as ti
+
+CHUNK = 512    # iterations per pool thread of the outer loop: Taichi's smallest static chunk
+BLOCK = 64     # particles per work block; worker w takes blocks w, w + T, w + 2T, ...
+PROBE_SPINS = 200_000_000   # a worker waits this long (~0.5 s) for the others in the set-up probe
+
+
+def persistent_wanted(arch_is_cpu: bool, requested: bool | None) -> bool:
+    """The persistent path unless asked otherwise (argument, then ``TAICHI_DEM_PERSISTENT=0``)."""
+    if not arch_is_cpu:
+        return False
+    if requested is not None:
+        return bool(requested)
+    return os.environ.get("TAICHI_DEM_PERSISTENT", "1") != "0"
+
+
+class PersistentStepMixin:
+    """Needs from the Simulation: ``n``, ``workers``, ``sync``, ``run_info``, ``probe_fail``, the
+    step funcs and the list-building funcs."""
+
+    @ti.func
+    def barrier(self, nbar):
+        """Wait until every worker has passed barrier number nbar + 1; returns nbar + 1."""
+        nbar += 1
+        if ti.static(self.workers > 1):
+            ti.atomic_add(self.sync[None], 1)
+            target = nbar * ti.static(self.workers)
+            while ti.atomic_or(self.sync[None], 0) < target:
+                pass
+        return nbar
+
+    @ti.kernel
+    def _probe_workers(self, spins: ti.i32) -> ti.i32:
+        """Workers that gave up waiting for the others (0: they run concurrently)."""
+        self.sync[None] = 0
+        self.probe_fail[None] = 0
+        ti.loop_config(serialize=ti.static(self.workers == 1))
+        for ww in range(ti.static(self.workers * CHUNK)):
+            if ww % CHUNK == 0:
+                ti.atomic_add(self.sync[None], 1)
+                k = 0
+                while ti.atomic_or(self.sync[None], 0) < ti.static(self.workers) and k < spins:
+                    k += 1
+                if k >= spins:
+                    ti.atomic_add(self.probe_fail[None], 1)
+        return self.probe_fail[None]
+
+    def workers_run_together(self) -> bool:
+        return self.workers == 1 or self._probe_workers(PROBE_SPINS) == 0
+
+    @ti.kernel
+    def _run_steps(self, nb: ti.template(), c: ti.i32, b: ti.i32, dt: float, step0: ti.i64, dt64: ti.f64,
+                   t0: ti.f64, max_steps: ti.i32, rebuild_first: ti.i32) -> ti.math.ivec4:
+        """Up to ``max_steps`` steps from buffer b and list copy c, rebuilding the lists inside (and
+        before the first step if ``rebuild_first``). Returns (steps done, list copy in use, stop
+        code, rebuilds): stop 0 done, 2 non-finite value, 3 lists over capacity (that rebuild not
+        done: the host grows the store), 4 one-sided entries."""
+        self.sync[None] = 0
+        nblk = ti.static((self.n + BLOCK - 1) // BLOCK)
+        T = ti.static(self.workers)
+        ti.loop_config(serialize=ti.static(self.workers == 1))
+        for ww in range(ti.static(self.workers * CHUNK)):
+            if ww % CHUNK == 0:
+                w = ww // CHUNK
+                cc = c
+                bb = b
+                s = 0
+                stop = 0
+                rebuilt = 0
+                nbar = 0
+                need = rebuild_first
+                while stop == 0 and (s < max_steps or need):
+                    if need:
+                        # after a step: every worker has read the flag before worker 0 clears it
+                        nbar = self.barrier(nbar)
+                        stop, nbar = self.rebuild_in_launch(w, nb, cc, bb, nbar)
+                        if stop == 0:
+                            cc = 1 - cc
+                            rebuilt += 1
+                        need = 0
+                    else:
+                        off, wall_vel = self.container_phase(self.time_at(step0 + s, dt64, t0))
+                        blk = w
+                        while blk < nblk:
+                            for i in range(blk * BLOCK, ti.min(self.n, blk * BLOCK + BLOCK)):
+                                self.pair_pass(i, nb, cc, bb, dt)
+                            blk += T
+                        nbar = self.barrier(nbar)
+                        blk = w
+                        while blk < nblk:
+                            for i in range(blk * BLOCK, ti.min(self.n, blk * BLOCK + BLOCK)):
+                                self.advance_particle(i, nb, cc, bb, dt, off, wall_vel, 1)
+                            blk += T
+                        nbar = self.barrier(nbar)
+                        s += 1
+                        bb = 1 - bb
+                        fl = self.flag[None]
+                        if fl >= 2:
+                            stop = 2
+                        elif fl == 1:
+                            need = 1
+                if w == 0:
+                    self.run_info[0] = s
+                    self.run_info[1] = cc
+                    self.run_info[2] = stop
+                    self.run_info[3] = rebuilt
+        return ti.math.ivec4(self.run_info[0], self.run_info[1], self.run_info[2], self.run_info[3])
+
+    @ti.func
+    def rebuild_in_launch(self, w, nb: ti.template(), c, b, nbar):
+        """:meth:`_build_lists` (copy c -> 1 - c, buffer b) by the workers; returns (stop, nbar)."""
+        nblk = ti.static((self.n + BLOCK - 1) // BLOCK)
+        T = ti.static(self.workers)
+        if w == 0:
+            self.flag[None] = 0
+            nb.max_count[None] = 0
+            nb.missing[None] = 0
+        blk = w
+        while blk < nblk:
+            for i in range(blk * BLOCK, ti.min(self.n, blk * BLOCK + BLOCK)):
+                if ti.static(self.periodic != (None, None)):
+                    self.wrap_position(i, b)
+                self.grid.bin_particle(self.state.pos, b, i)
+            blk += T
+        nbar = self.barrier(nbar)
+        if w == 0:
+            self.grid.prefix_cells()
+        nbar = self.barrier(nbar)
+        blk = w
+        while blk < nblk:
+            for i in range(blk * BLOCK, ti.min(self.n, blk * BLOCK + BLOCK)):
+                self.grid.place_particle(i)
+            blk += T
+        nbar = self.barrier(nbar)
+        blk = w
+        while blk < nblk:
+            for i in range(blk * BLOCK, ti.min(self.n, blk * BLOCK + BLOCK)):
+                self.build_list_of(i, nb, nb, c, 1 - c, b)
+            blk += T
+        nbar = self.barrier(nbar)
+        stop = 0
+        if nb.max_count[None] > nb.capacity:
+            stop = 3
+        else:
+            blk = w
+            while blk < nblk:
+                for i in range(blk * BLOCK, ti.min(self.n, blk * BLOCK + BLOCK)):
+                    self.link_reverse_of(i, nb, 1 - c)
+                blk += T
+            nbar = self.barrier(nbar)
+            if nb.missing[None] > 0:
+                stop = 4
+        return stop, nbar

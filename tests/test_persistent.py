@@ -1,0 +1,77 @@
+"""The CPU's persistent step kernel (many steps per launch, workers separated by barriers, rebuilds
+inside the launch) against the launch path (two parallel loops per step, rebuilds by the host):
+the same per-particle code, so with the same rebuild moments the trajectories must agree bit for
+bit, through neighbour-list rebuilds, periodic wrapping and a capacity growth in mid-run. Taichi
+runs without fast math here: with it LLVM may reassociate one formula differently in two kernels
+(seen for the rods' angular velocity after ~100 steps), which is rounding, not physics."""
+import numpy as np
+import pytest
+
+import scenes
+from taichi_dem import runtime
+
+
+def _pair(scene, preset, over, precision, threads, steps, capacity=None):
+    runtime.init(precision=precision, threads=threads, fast_math=False)
+    from taichi_dem.simulation import Simulation
+
+    sc = scenes.get(scene)
+    v = sc.resolve(preset, over)
+    out = []
+    for persistent in (False, True):
+        m = sc.build(v, np.random.default_rng(0))
+        if capacity is not None:
+            m.neighbour_capacity = capacity
+        sim = Simulation(m, steps_per_launch=1, persistent=persistent)
+        assert sim.persistent is persistent
+        # uneven chunks: launches end mid-way between rebuilds
+        for k in (1, 37, steps - 38):
+            sim.step(k)
+        out.append(sim)
+    return out
+
+
+def _assert_same(a, b):
+    sa, sb = a.read(), b.read()
+    for k in sa:
+        assert np.array_equal(sa[k], sb[k]), k
+    assert a.step_count == b.step_count and a.time == b.time
+    assert a.rebuilds == b.rebuilds
+    assert a.nb.pairs(a.nb_cur) == b.nb.pairs(b.nb_cur)
+    # tangential springs of the owned pairs (slots past the count are unused)
+    for s in (a, b):
+        s._xi = s.nb.xi.to_numpy()[s.nb_cur]
+        s._lo, s._hi = s.nb.own_start.to_numpy()[s.nb_cur], s.nb.count.to_numpy()[s.nb_cur]
+    assert np.array_equal(a._lo, b._lo) and np.array_equal(a._hi, b._hi)
+    for i in range(a.n):
+        assert np.array_equal(a._xi[i, a._lo[i]:a._hi[i]], b._xi[i, b._lo[i]:b._hi[i]]), i
+    assert any(np.any(a._xi[i, a._lo[i]:a._hi[i]] != 0) for i in range(a.n))   # springs were loaded
+
+
+@pytest.mark.parametrize("case", [
+    # 576 spheres on two workers, f32: pouring, then the floor shaken from 50 ms
+    ("bed", "quick", {"n_x": 6, "n_z": 16, "box": 0.05, "settle_time": 0.05, "shake_time": 0.03}, "f32", 2, 8000),
+    # 512 rods, periodic along x (positions wrapped inside the launch), two workers, f64
+    ("rods_periodic", "quick", {"n_per_layer": 32, "n_layers": 16, "settle_time": 0.002}, "f64", 2, 3000),
+    # 32 rods: one worker, no pool
+    ("rods_periodic", "quick", {"settle_time": 0.002}, "f64", 2, 6000),
+])
+def test_persistent_kernel_equals_the_launch_path_bit_for_bit(case):
+    scene, preset, over, precision, threads, steps = case
+    a, b = _pair(scene, preset, over, precision, threads, steps)
+    assert b.workers == (2 if b.n >= 512 else 1)
+    assert a.rebuilds >= 4                        # the lists were rebuilt inside the launches
+    _assert_same(a, b)
+    v = b.read()["velocity"]
+    assert np.all(np.isfinite(v)) and np.abs(v).max() > 1e-3    # something moved
+
+
+def test_lists_outgrowing_the_store_mid_run_grow_and_keep_the_springs():
+    """Room for 4 neighbours: the jittered lattice has none within the skin, the settling bed needs
+    more after ~5 000 steps, so the persistent kernel stops, the host grows the store (lists and
+    springs copied) and the run goes on exactly as the launch path's growth does."""
+    over = {"n_x": 6, "n_z": 16, "box": 0.05, "settle_time": 0.06, "shake_time": 0.0}
+    a, b = _pair("bed", "quick", over, "f32", 2, 7000, capacity=4)
+    assert b.capacity_growths >= 1 and b.nb.capacity > 4
+    assert a.capacity_growths == b.capacity_growths
+    _assert_same(a, b)
