@@ -5,10 +5,10 @@ for every loop. Measured on the 2-core CI-like machine: 0.1-1 ms per parallel lo
 in the VM), against ~1 ms of work per step for the 11 232-sphere ``bed``; a step has two loops and a
 rebuild five. So on the CPU ``Simulation.step(n)`` launches :meth:`_run_steps` once per (up to)
 ``max_steps_per_launch`` steps: the outer loop has one iteration that works per pool thread (the
-first of each thread's chunk of ``CHUNK`` iterations), each worker owns interleaved blocks of
-``BLOCK`` particles, and the phases of a step (pair pass, motion pass) and of a neighbour rebuild
-(wrap and bin, prefix sum by worker 0, scatter, lists, reverse slots) are separated by a barrier on
-an atomic counter. The rebuild runs inside the launch when the skin criterion trips; the launch
+first of each thread's chunk of ``CHUNK`` iterations), the workers share out blocks of
+``BLOCK`` particles (two workers from the two ends of one contiguous segment, :meth:`grab`), and
+the phases of a step (pair pass, motion pass) and of a neighbour rebuild (wrap and bin, prefix sum
+by worker 0, scatter, lists, reverse slots) are separated by a barrier on an atomic counter. The rebuild runs inside the launch when the skin criterion trips; the launch
 returns to the host only when the lists outgrow their capacity (the host grows the store), a value
 is non-finite, or the steps are done.
 
@@ -27,7 +27,7 @@ import os
 import taichi as ti
 
 CHUNK = 512    # iterations per pool thread of the outer loop: Taichi's smallest static chunk
-BLOCK = 64     # particles per work block; worker w takes blocks w, w + T, w + 2T, ...
+BLOCK = 64     # particles per work block (see PersistentStepMixin.grab)
 PROBE_SPINS = 200_000_000   # a worker waits this long (~0.5 s) for the others in the set-up probe
 
 
@@ -45,15 +45,43 @@ class PersistentStepMixin:
     step funcs and the list-building funcs."""
 
     @ti.func
-    def barrier(self, nbar):
-        """Wait until every worker has passed barrier number nbar + 1; returns nbar + 1."""
+    def barrier(self, w, nbar):
+        """Wait until every worker has reached barrier number nbar + 1; returns nbar + 1. Worker 0 then
+        zeroes the block counters of the phase after next (their last users have all arrived here)."""
         nbar += 1
         if ti.static(self.workers > 1):
             ti.atomic_add(self.sync[None], 1)
             target = nbar * ti.static(self.workers)
             while ti.atomic_or(self.sync[None], 0) < target:
                 pass
+        if w == 0:
+            for g in ti.static(range(self.n_segments)):
+                self.work[(nbar + 1) % 2, g] = 0
         return nbar
+
+    @ti.func
+    def grab(self, w, nbar):
+        """The next block of particles for worker w in the phase after barrier nbar, or ``nblk`` when
+        none is left. The blocks are cut into one contiguous segment per pair of workers; the even
+        worker takes its segment's blocks from the front, the odd one from the back, until they
+        meet (one atomic add on a counter holding both counts): each keeps mostly the same
+        particles from phase to phase and step to step (they stay in its core's cache), and neither
+        waits long for the other. Which worker computes a particle never changes its result."""
+        nblk = ti.static((self.n + BLOCK - 1) // BLOCK)
+        g = w // 2
+        lo = g * nblk // ti.static(self.n_segments)
+        size = (g + 1) * nblk // ti.static(self.n_segments) - lo
+        blk = nblk
+        back = w % 2
+        old = ti.atomic_add(self.work[nbar % 2, g], ti.i64(1) << ti.i64(32 * back))
+        taken_front = ti.cast(old & ti.i64(0xFFFFFFFF), ti.i32)
+        taken_back = ti.cast(old >> ti.i64(32), ti.i32)
+        if taken_front + taken_back < size:
+            if back:
+                blk = lo + size - 1 - taken_back
+            else:
+                blk = lo + taken_front
+        return blk
 
     @ti.kernel
     def _probe_workers(self, spins: ti.i32) -> ti.i32:
@@ -82,8 +110,10 @@ class PersistentStepMixin:
         code, rebuilds): stop 0 done, 2 non-finite value, 3 lists over capacity (that rebuild not
         done: the host grows the store), 4 one-sided entries."""
         self.sync[None] = 0
+        for g in ti.static(range(self.n_segments)):
+            self.work[0, g] = 0
+            self.work[1, g] = 0
         nblk = ti.static((self.n + BLOCK - 1) // BLOCK)
-        T = ti.static(self.workers)
         ti.loop_config(serialize=ti.static(self.workers == 1))
         for ww in range(ti.static(self.workers * CHUNK)):
             if ww % CHUNK == 0:
@@ -98,7 +128,7 @@ class PersistentStepMixin:
                 while stop == 0 and (s < max_steps or need):
                     if need:
                         # after a step: every worker has read the flag before worker 0 clears it
-                        nbar = self.barrier(nbar)
+                        nbar = self.barrier(w, nbar)
                         stop, nbar = self.rebuild_in_launch(w, nb, cc, bb, nbar)
                         if stop == 0:
                             cc = 1 - cc
@@ -106,18 +136,18 @@ class PersistentStepMixin:
                         need = 0
                     else:
                         off, wall_vel = self.container_phase(self.time_at(step0 + s, dt64, t0))
-                        blk = w
+                        blk = self.grab(w, nbar)
                         while blk < nblk:
                             for i in range(blk * BLOCK, ti.min(self.n, blk * BLOCK + BLOCK)):
                                 self.pair_pass(i, nb, cc, bb, dt)
-                            blk += T
-                        nbar = self.barrier(nbar)
-                        blk = w
+                            blk = self.grab(w, nbar)
+                        nbar = self.barrier(w, nbar)
+                        blk = self.grab(w, nbar)
                         while blk < nblk:
                             for i in range(blk * BLOCK, ti.min(self.n, blk * BLOCK + BLOCK)):
                                 self.advance_particle(i, nb, cc, bb, dt, off, wall_vel, 1)
-                            blk += T
-                        nbar = self.barrier(nbar)
+                            blk = self.grab(w, nbar)
+                        nbar = self.barrier(w, nbar)
                         s += 1
                         bb = 1 - bb
                         fl = self.flag[None]
@@ -136,44 +166,43 @@ class PersistentStepMixin:
     def rebuild_in_launch(self, w, nb: ti.template(), c, b, nbar):
         """:meth:`_build_lists` (copy c -> 1 - c, buffer b) by the workers; returns (stop, nbar)."""
         nblk = ti.static((self.n + BLOCK - 1) // BLOCK)
-        T = ti.static(self.workers)
         if w == 0:
             self.flag[None] = 0
             nb.max_count[None] = 0
             nb.missing[None] = 0
-        blk = w
+        blk = self.grab(w, nbar)
         while blk < nblk:
             for i in range(blk * BLOCK, ti.min(self.n, blk * BLOCK + BLOCK)):
                 if ti.static(self.periodic != (None, None)):
                     self.wrap_position(i, b)
                 self.grid.bin_particle(self.state.pos, b, i)
-            blk += T
-        nbar = self.barrier(nbar)
+            blk = self.grab(w, nbar)
+        nbar = self.barrier(w, nbar)
         if w == 0:
             self.grid.prefix_cells()
-        nbar = self.barrier(nbar)
-        blk = w
+        nbar = self.barrier(w, nbar)
+        blk = self.grab(w, nbar)
         while blk < nblk:
             for i in range(blk * BLOCK, ti.min(self.n, blk * BLOCK + BLOCK)):
                 self.grid.place_particle(i)
-            blk += T
-        nbar = self.barrier(nbar)
-        blk = w
+            blk = self.grab(w, nbar)
+        nbar = self.barrier(w, nbar)
+        blk = self.grab(w, nbar)
         while blk < nblk:
             for i in range(blk * BLOCK, ti.min(self.n, blk * BLOCK + BLOCK)):
                 self.build_list_of(i, nb, nb, c, 1 - c, b)
-            blk += T
-        nbar = self.barrier(nbar)
+            blk = self.grab(w, nbar)
+        nbar = self.barrier(w, nbar)
         stop = 0
         if nb.max_count[None] > nb.capacity:
             stop = 3
         else:
-            blk = w
+            blk = self.grab(w, nbar)
             while blk < nblk:
                 for i in range(blk * BLOCK, ti.min(self.n, blk * BLOCK + BLOCK)):
                     self.link_reverse_of(i, nb, 1 - c)
-                blk += T
-            nbar = self.barrier(nbar)
+                blk = self.grab(w, nbar)
+            nbar = self.barrier(w, nbar)
             if nb.missing[None] > 0:
                 stop = 4
         return stop, nbar

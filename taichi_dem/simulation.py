@@ -99,6 +99,8 @@ class Simulation(NeighbourListsMixin, PersistentStepMixin, DiagnosticsMixin):
         self.sync = ti.field(ti.i32, shape=())
         self.probe_fail = ti.field(ti.i32, shape=())
         self.run_info = ti.field(ti.i32, shape=4)
+        self.n_segments = (self.workers + 1) // 2   # persistent kernel: blocks shared by worker pairs
+        self.work = ti.field(ti.i64, shape=(2, self.n_segments))   # its block counters, per phase parity
         self.time_origin = 0.0
         self.clamp_normal = bool(model.contact.clamp_normal)
         self.n_ends = 2 if self.has_rods else 1
