@@ -41,8 +41,9 @@ def persistent_wanted(arch_is_cpu: bool, requested: bool | None) -> bool:
 
 
 class PersistentStepMixin:
-    """Needs from the Simulation: ``n``, ``workers``, ``sync``, ``run_info``, ``probe_fail``, the
-    step funcs and the list-building funcs."""
+    """Needs from the Simulation: ``n``, ``workers``, ``n_segments``, the fields ``sync``, ``work``,
+    ``run_info``, ``probe_fail`` and ``flag``, the step funcs (``pair_pass``, ``advance_particle``,
+    ``container_phase``, ``time_at``) and the list-building funcs of neighbours.py and cells.py."""
 
     @ti.func
     def barrier(self, w, nbar):
