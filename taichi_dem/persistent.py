@@ -19,7 +19,8 @@ time (else a barrier would wait forever); if not, or with ``TAICHI_DEM_PERSISTEN
 (no grid-wide barrier), the launch path is used.
 
 Cost of the design: a waiting worker spins, so a machine oversubscribed with other work slows it
-more than the launch path (use ``--threads 1`` there: one worker, no barriers, no pool at all).
+more than the launch path (use ``--threads 1`` there: one worker, no barriers, no pool at all); for
+the same reason there are never more workers than cores, whatever ``--threads`` asks.
 """
 
 import os

@@ -28,6 +28,7 @@ A sphere-only scene compiles none of the rod code.
 """
 
 import math
+import os
 
 import numpy as np
 import taichi as ti
@@ -94,7 +95,10 @@ class Simulation(NeighbourListsMixin, PersistentStepMixin, DiagnosticsMixin):
         on_cpu = runtime.current()["arch"] == "cpu"
         self.persistent = persistent_wanted(on_cpu, persistent)
         threads = int(ti.lang.impl.current_cfg().cpu_max_num_threads) if on_cpu else 1
-        self.workers = 1 if self.serial else max(1, threads)
+        # never more workers than cores: a worker waiting at a barrier spins, and one whose core is
+        # taken by another worker would make every barrier wait for the scheduler
+        cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+        self.workers = 1 if self.serial else max(1, min(threads, cores))
         self.max_steps_per_launch = int(min(20000, max(16, 2_000_000 // max(1, self.n))))   # ~1 s
         self.sync = ti.field(ti.i32, shape=())
         self.probe_fail = ti.field(ti.i32, shape=())
