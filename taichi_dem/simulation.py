@@ -36,6 +36,7 @@ import taichi as ti
 from . import runtime
 from .cells import CellGrid, NeighbourStore
 from .contact import contact_force
+from .container import ContainerMixin
 from .diagnostics import DiagnosticsMixin, RunawayError  # noqa: F401  (re-exported)
 from .geometry import PARALLEL_SIN2, segment_closest_params
 from .integrate import is_finite, quat_axis, quat_rotate, symmetric_top_omega
@@ -43,11 +44,10 @@ from .model import Model
 from .neighbours import CapacityError, NeighbourListsMixin  # noqa: F401  (re-exported)
 from .persistent import PersistentStepMixin, persistent_wanted
 from .state import State
-from .walls import cylinder_gap, plane_gap
 
 
 @ti.data_oriented
-class Simulation(NeighbourListsMixin, PersistentStepMixin, DiagnosticsMixin):
+class Simulation(NeighbourListsMixin, PersistentStepMixin, ContainerMixin, DiagnosticsMixin):
     """A :class:`Model` on Taichi fields. Call :func:`taichi_dem.runtime.init` first."""
 
     def __init__(self, model: Model, steps_per_launch: int | None = None, force_rod_code: bool = False,
@@ -236,22 +236,6 @@ class Simulation(NeighbourListsMixin, PersistentStepMixin, DiagnosticsMixin):
         return kf, cf, mu
 
     @ti.func
-    def wall_law(self, sp):
-        """k_n / m (1/s^2), c_n / m (1/s) and mu of species sp against the walls."""
-        kf = 0.0
-        cf = 0.0
-        mu = 0.0
-        if ti.static(self.is_uniform_law):
-            kf = self.uniform_law[3]
-            cf = self.uniform_law[4]
-            mu = self.uniform_law[5]
-        else:
-            kf = self.wkfac[sp]
-            cf = self.wcfac[sp]
-            mu = self.wmu[sp]
-        return kf, cf, mu
-
-    @ti.func
     def pair_contact(self, i, j, b, c, k, nb: ti.template(), dt, x1, a1, v1, w1, r1, m1):
         """Contact of the pair owned by i (body 1) with j > i (body 2), list slot k: stores the force on
         body 2 (and its torque, or the common application point) and the overlap; returns force and
@@ -305,68 +289,6 @@ class Simulation(NeighbourListsMixin, PersistentStepMixin, DiagnosticsMixin):
                 # leaving: a pair that touched cannot get this far apart in one step
                 nb.xi[c, i, k] = ti.Vector([0.0, 0.0, 0.0])
         return f1, t1
-
-    @ti.func
-    def wall_contact(self, i, slot, end, x, v, w, r, m, sp, un, gap, wall_vel, dt):
-        """Force and torque on particle i from one shaft end at distance ``gap`` from a wall (inward normal
-        ``un``)."""
-        ov = r - gap
-        f = ti.Vector([0.0, 0.0, 0.0])
-        torque = ti.Vector([0.0, 0.0, 0.0])
-        c = end - (r - 0.5 * ov) * un
-        vr = v + w.cross(c - x) - wall_vel
-        kf, cf, mu = self.wall_law(sp)
-        kn = m * kf
-        cn = m * cf
-        fc, xi, wgt = contact_force(un, ov, vr, self.wall_xi[i, slot], kn, cn, self.kt_over_kn * kn,
-                                    self.ct_over_cn * cn, mu, dt, ti.static(self.clamp_normal))
-        self.wall_xi[i, slot] = xi
-        f = fc
-        torque = (c - x).cross(fc)
-        return f, torque
-
-    @ti.func
-    def wall_gap(self, wi, end, off):
-        """Gap (m), inward normal and wall velocity flag of plane wi (wi = n_planes: the cylinder).
-        A loop over wi at run time, not unrolled: unrolled walls (x 2 shaft ends x steps per launch)
-        tripled the compile time for a few per cent of speed."""
-        gap = 0.0
-        n_ = ti.Vector([0.0, 0.0, 1.0])
-        moves = 0
-        if wi < ti.static(len(self.planes)):
-            n_ = self.plane_normal[wi]
-            p0 = self.plane_point[wi]
-            if ti.static(self.vibrating):
-                if self.plane_moves[wi]:
-                    p0 += off
-                    moves = 1
-            gap = plane_gap(end, p0, n_)
-        else:
-            if ti.static(self.has_cylinder):
-                gap, n_ = cylinder_gap(end, self.cyl[0], self.cyl[1], self.cyl[2])
-                if ti.static(self.cyl[3] and self.vibrating):
-                    moves = 1
-        return gap, n_, moves
-
-    @ti.func
-    def time_at(self, step, dt64, t0):
-        """Time (s, f64) of step number ``step``: the host's ``step_count * dt + time_origin``, the
-        same operations, so every path sees the same container phase to the bit."""
-        return ti.cast(step, ti.f64) * dt64 + t0
-
-    @ti.func
-    def container_phase(self, t):
-        """Container displacement and velocity vectors at time t (s, f64) for the vibration."""
-        off = ti.Vector([0.0, 0.0, 0.0])
-        vel = ti.Vector([0.0, 0.0, 0.0])
-        if ti.static(self.vibrating):
-            amp, w, t0, dur = ti.static(self.vib_params)
-            d = ti.Vector(ti.static(self.vib_dir))
-            tau = t - t0
-            if tau >= 0.0 and tau <= dur:
-                off = ti.cast(amp * ti.sin(w * tau), float) * d
-                vel = ti.cast(amp * w * ti.cos(w * tau), float) * d
-        return off, vel
 
     @ti.kernel
     def _advance(self, nb: ti.template(), c: ti.i32, b: ti.i32, dt: float, step0: ti.i64, dt64: ti.f64,
@@ -508,13 +430,6 @@ class Simulation(NeighbourListsMixin, PersistentStepMixin, DiagnosticsMixin):
                 self.state.vel[1 - b, i] = self.state.vel[b, i]
                 self.state.omega[1 - b, i] = self.state.omega[b, i]
                 self.state.shaft[1 - b, i] = self.state.shaft[b, i]
-
-    def container_motion(self, t: float):
-        """Container offset (m) and velocity (m/s) as 3-vectors at time t (as the kernels see it)."""
-        if self.model.vibration is None:
-            return (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
-        z, vz = self.model.vibration.offset_velocity(t)  # same formula as container_phase
-        return tuple(z * c for c in self.vib_dir), tuple(vz * c for c in self.vib_dir)
 
     def step(self, n: int = 1):
         """Advance ``n`` steps (CPU: up to ``max_steps_per_launch`` per kernel launch, else

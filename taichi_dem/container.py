@@ -1,0 +1,96 @@
+"""The container seen by the particles: wall gaps and contacts, and the vibration's phase.
+
+A mixin of :class:`taichi_dem.simulation.Simulation`, which owns the wall fields (``plane_*``,
+``wall_xi``, ``cyl``), the contact tables and the switches (``is_uniform_law``, ``vibrating``, ...)."""
+
+import taichi as ti
+
+from .contact import contact_force
+from .walls import cylinder_gap, plane_gap
+
+
+class ContainerMixin:
+    @ti.func
+    def wall_law(self, sp):
+        """k_n / m (1/s^2), c_n / m (1/s) and mu of species sp against the walls."""
+        kf = 0.0
+        cf = 0.0
+        mu = 0.0
+        if ti.static(self.is_uniform_law):
+            kf = self.uniform_law[3]
+            cf = self.uniform_law[4]
+            mu = self.uniform_law[5]
+        else:
+            kf = self.wkfac[sp]
+            cf = self.wcfac[sp]
+            mu = self.wmu[sp]
+        return kf, cf, mu
+
+    @ti.func
+    def wall_contact(self, i, slot, end, x, v, w, r, m, sp, un, gap, wall_vel, dt):
+        """Force and torque on particle i from one shaft end at distance ``gap`` from a wall (inward normal
+        ``un``)."""
+        ov = r - gap
+        f = ti.Vector([0.0, 0.0, 0.0])
+        torque = ti.Vector([0.0, 0.0, 0.0])
+        c = end - (r - 0.5 * ov) * un
+        vr = v + w.cross(c - x) - wall_vel
+        kf, cf, mu = self.wall_law(sp)
+        kn = m * kf
+        cn = m * cf
+        fc, xi, wgt = contact_force(un, ov, vr, self.wall_xi[i, slot], kn, cn, self.kt_over_kn * kn,
+                                    self.ct_over_cn * cn, mu, dt, ti.static(self.clamp_normal))
+        self.wall_xi[i, slot] = xi
+        f = fc
+        torque = (c - x).cross(fc)
+        return f, torque
+
+    @ti.func
+    def wall_gap(self, wi, end, off):
+        """Gap (m), inward normal and wall velocity flag of plane wi (wi = n_planes: the cylinder).
+        A loop over wi at run time, not unrolled: unrolled walls (x 2 shaft ends x steps per launch)
+        tripled the compile time for a few per cent of speed."""
+        gap = 0.0
+        n_ = ti.Vector([0.0, 0.0, 1.0])
+        moves = 0
+        if wi < ti.static(len(self.planes)):
+            n_ = self.plane_normal[wi]
+            p0 = self.plane_point[wi]
+            if ti.static(self.vibrating):
+                if self.plane_moves[wi]:
+                    p0 += off
+                    moves = 1
+            gap = plane_gap(end, p0, n_)
+        else:
+            if ti.static(self.has_cylinder):
+                gap, n_ = cylinder_gap(end, self.cyl[0], self.cyl[1], self.cyl[2])
+                if ti.static(self.cyl[3] and self.vibrating):
+                    moves = 1
+        return gap, n_, moves
+
+    @ti.func
+    def time_at(self, step, dt64, t0):
+        """Time (s, f64) of step number ``step``: the host's ``step_count * dt + time_origin``, the
+        same operations, so every path sees the same container phase to the bit."""
+        return ti.cast(step, ti.f64) * dt64 + t0
+
+    @ti.func
+    def container_phase(self, t):
+        """Container displacement and velocity vectors at time t (s, f64) for the vibration."""
+        off = ti.Vector([0.0, 0.0, 0.0])
+        vel = ti.Vector([0.0, 0.0, 0.0])
+        if ti.static(self.vibrating):
+            amp, w, t0, dur = ti.static(self.vib_params)
+            d = ti.Vector(ti.static(self.vib_dir))
+            tau = t - t0
+            if tau >= 0.0 and tau <= dur:
+                off = ti.cast(amp * ti.sin(w * tau), float) * d
+                vel = ti.cast(amp * w * ti.cos(w * tau), float) * d
+        return off, vel
+
+    def container_motion(self, t: float):
+        """Container offset (m) and velocity (m/s) as 3-vectors at time t (as the kernels see it)."""
+        if self.model.vibration is None:
+            return (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
+        z, vz = self.model.vibration.offset_velocity(t)  # same formula as container_phase
+        return tuple(z * c for c in self.vib_dir), tuple(vz * c for c in self.vib_dir)
