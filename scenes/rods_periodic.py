@@ -11,16 +11,28 @@ L = 23 mm at 3 g) and shake for 1400 s (Fig 3.7, 3.8).
 The "very short inclined vibration" that perturbs the initial lattice (§3.5): the engine's Vibration
 has one fixed direction for the whole run, so it cannot be inclined for a moment and vertical
 afterwards. The perturbation is therefore an initial random (seeded by ``--seed``) velocity of each rod,
-uniform in the x-z plane with components up to ``perturb_speed`` = 0.05 m/s, and a spin about y up to
-``perturb_speed / (L/2)``: the rods' kinetic energy stays ~1-2 % of the rotation barrier U_R, so, like a
-short shake, it breaks the lattice's perfect symmetry (different seeds = different initial states, the
-thesis' repetitions) without breaking the lattice itself. A custom drive (rebuilding the simulation
+its components uniform up to ``perturb_speed`` = 0.05 m/s, and a spin whose components are uniform up
+to ``perturb_speed / (L/2)`` (which components: ``perturb_planar``, below): the rods' kinetic energy
+stays ~1-2 % of the rotation barrier U_R, so, like a short shake, it breaks the lattice's perfect
+symmetry (different seeds = different initial states, the thesis' repetitions) without breaking the
+lattice itself. A custom drive (rebuilding the simulation
 after a short inclined Vibration) would need a second compile and the runner keeps one Simulation.
+By default (``perturb_planar`` = 1) the perturbation lies in the box's plane x-z, as a shake inclined
+along the box would: a lattice so perturbed feels no force across the box, ever, so the whole run stays
+exactly planar, to the bit (a 2-D simulation in a 3-D code). ``perturb_planar=0`` perturbs all three
+components of velocity and spin: rods then use the 0.9 mm clearance to tilt across the box (up to
+asin(0.9 mm / (L - D)): 3.5 deg for L = 23 mm, 15 deg for L = 11.5 mm) and wedge between the front and
+back walls, which slows the long rods' ordering and stands the short rods up (README, sensitivity runs).
+The thesis (§3.3-3.5) does not say which its runs were; the planar runs reproduce its trends.
 
 Chosen values the thesis does not give (all parameters):
 * ``restitution`` = 0.9 (glass, Fig 2.10) and ``contact_time`` = 5e-5 s, as in ``rods_box``.
-* ``friction`` = ``wall_friction`` = 0.25: Table 3.2 gives none; 0.25 is the value of Sim. 1 and 2 in
-  the box of §3.3.
+* ``friction`` = 0.75 and ``wall_friction`` = 0.25: Table 3.2 gives none; §3.3 (Table 3.1) ran the box
+  with 0.25 (Sim. 1, 2) and 0.75 (Sim. 3), both matching its experiment. Between the rods, 0.75 comes
+  closer to §3.5 (README, sensitivity runs at 3 g: with 0.25 the long rods' bottom layers stall near
+  32 deg and the short rods stand at ~70 deg; with 0.75 the long rods reach 54 deg at 300-600 s and hold
+  40-55 deg to 1 400 s, the short ones stay near 55 deg, and at 1.5 g the lattice still survives). The
+  floor and walls keep 0.25.
 * ``gap`` = 1 mm: from the period 0.768 m = 32 x (23 + 1) mm; ``layer_gap`` = 0.05 mm between layers.
 * ``vor_max_angle`` = 90 deg: the bound of the Vertical Ordering Ratio (the rods can stand upright in
   the periodic cell; ``analysis.rods.max_angle_in_layer`` gives tighter bounds for confined layers).
@@ -59,7 +71,9 @@ PARAMS = (
     Param("density", 2450.0, "kg/m^3", "rod density", float, 0.0, None, True),
     Param("perturb_speed", 0.05, "m/s", "largest initial random velocity component (seeded) that perturbs "
           "the lattice", float, 0.0, 10.0),
-    *contact_params(0.9, 5e-5, 0.25, 0.25, why_tc=" (not in the thesis: chosen, see rods_box)",
+    Param("perturb_planar", 1, "-", "1: perturb in the x-z plane only, the whole run then stays exactly planar "
+          "(no rod ever leaves y = box_y / 2 or tilts across the box); 0: perturb in 3-D", int, 0, 1),
+    *contact_params(0.9, 5e-5, 0.75, 0.25, why_tc=" (not in the thesis: chosen, see rods_box)",
                     why_e=" (chosen: glass, Fig 2.10)"),
     *vibration_params(12.5, 3.0),
     *time_params(0.05, 1400.0),
@@ -99,10 +113,14 @@ def build(v: dict, rng) -> Model:
                          "horizontal", layer_gap=v["layer_gap"], y=v["box_y"] / 2)
     n = len(pos)
     u = v["perturb_speed"]
-    vel = np.zeros((n, 3))
-    vel[:, [0, 2]] = rng.uniform(-u, u, (n, 2))
-    omega = np.zeros((n, 3))
-    omega[:, 1] = rng.uniform(-1, 1, n) * u / (L / 2)
+    if v["perturb_planar"]:
+        vel = np.zeros((n, 3))
+        vel[:, [0, 2]] = rng.uniform(-u, u, (n, 2))
+        omega = np.zeros((n, 3))
+        omega[:, 1] = rng.uniform(-1, 1, n) * u / (L / 2)
+    else:
+        vel = rng.uniform(-u, u, (n, 3))
+        omega = rng.uniform(-1, 1, (n, 3)) * u / (L / 2)
     parts = Particles(position=pos, radius=np.full(n, D / 2), half_shaft=np.full(n, (L - D) / 2),
                       density=v["density"], species=0, orientation=q, velocity=vel, angular_velocity=omega)
     law = ContactLaw.uniform(1, v["restitution"], v["contact_time"], v["friction"],

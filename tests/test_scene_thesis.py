@@ -197,6 +197,31 @@ def test_rods_box_quick(ti_f32, tmp_path, capsys):
     assert 0.02 < r["centre_of_mass_height"] < 0.2
 
 
+def test_rods_periodic_planar_perturbation_stays_planar(ti_f32):
+    """Symmetry: a lattice perturbed only in the x-z plane feels no force across the box, so the run stays
+    exactly planar (the default); a 3-D perturbation lets rods move and tilt across the box, never further
+    than the walls allow (clearance (box_y - D) / 2 = 0.45 mm, plus a contact overlap)."""
+    from taichi_dem.simulation import Simulation
+    sc = scenes.get("rods_periodic")
+    out = {}
+    for planar in (1, 0):
+        v = sc.resolve("quick", {"perturb_planar": planar, "settle_time": 0.01})
+        sim = Simulation(sc.build(v, np.random.default_rng(3)))
+        sim.step(int(round(0.03 / sim.dt)))               # 0.01 s at rest, then 0.02 s at 3 g
+        s = sim.read()
+        out[planar] = (s, v)
+    s, v = out[1]
+    y = s["position"][:, 1]
+    assert np.all(s["velocity"][:, 1] == 0.0) and np.all(y == y[0]) and y[0] == pytest.approx(v["box_y"] / 2)
+    assert np.all(rod_axis_from_quaternion(s["orientation"])[:, 1] == 0.0)
+    s, v = out[0]
+    dy = np.abs(s["position"][:, 1] - v["box_y"] / 2)
+    tilt = np.abs(rod_axis_from_quaternion(s["orientation"])[:, 1])
+    assert dy.max() > 1e-5 and tilt.max() > 1e-4                # the rods left the plane
+    clearance = (v["box_y"] - v["diameter"]) / 2
+    assert dy.max() < clearance + 1e-4                          # walls hold them (overlap << 0.1 mm)
+
+
 def test_rods_periodic_quick(ti_f32, tmp_path, capsys):
     r = _quick("rods_periodic", tmp_path, capsys, ("vor", "peak_fluctuant_energy", "regime"))
     assert r["initial_bottom_layers_mean_angle"] < 2.0
