@@ -15,15 +15,15 @@ its components uniform up to ``perturb_speed`` = 0.05 m/s, and a spin whose comp
 to ``perturb_speed / (L/2)`` (which components: ``perturb_planar``, below): the rods' kinetic energy
 stays ~1-2 % of the rotation barrier U_R, so, like a short shake, it breaks the lattice's perfect
 symmetry (different seeds = different initial states, the thesis' repetitions) without breaking the
-lattice itself. A custom drive (rebuilding the simulation
-after a short inclined Vibration) would need a second compile and the runner keeps one Simulation.
+lattice itself. A custom drive (rebuilding the simulation after a short inclined Vibration) would need
+a second compile and the runner keeps one Simulation.
 By default (``perturb_planar`` = 1) the perturbation lies in the box's plane x-z, as a shake inclined
 along the box would: a lattice so perturbed feels no force across the box, ever, so the whole run stays
 exactly planar, to the bit (a 2-D simulation in a 3-D code). ``perturb_planar=0`` perturbs all three
 components of velocity and spin: rods then use the 0.9 mm clearance to tilt across the box (up to
 asin(0.9 mm / (L - D)): 3.5 deg for L = 23 mm, 15 deg for L = 11.5 mm) and wedge between the front and
 back walls, which slows the long rods' ordering and stands the short rods up (README, sensitivity runs).
-The thesis (§3.3-3.5) does not say which its runs were; the planar runs reproduce its trends.
+The thesis (§3.3-3.5) does not say which its runs were; the planar runs come closer to its trends.
 
 Chosen values the thesis does not give (all parameters):
 * ``restitution`` = 0.9 (glass, Fig 2.10) and ``contact_time`` = 5e-5 s, as in ``rods_box``.
