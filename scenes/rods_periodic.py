@@ -113,7 +113,7 @@ def build(v: dict, rng) -> Model:
                          "horizontal", layer_gap=v["layer_gap"], y=v["box_y"] / 2)
     n = len(pos)
     u = v["perturb_speed"]
-    if v["perturb_planar"]:
+    if v["perturb_planar"]:   # the draws of the runs made before the switch existed: same seed, same run
         vel = np.zeros((n, 3))
         vel[:, [0, 2]] = rng.uniform(-u, u, (n, 2))
         omega = np.zeros((n, 3))
