@@ -27,12 +27,14 @@ The thesis (§3.3-3.5) does not say which its runs were; the planar runs come cl
 
 Chosen values the thesis does not give (all parameters):
 * ``restitution`` = 0.9 (glass, Fig 2.10) and ``contact_time`` = 5e-5 s, as in ``rods_box``.
-* ``friction`` = 0.75 and ``wall_friction`` = 0.25: Table 3.2 gives none; §3.3 (Table 3.1) ran the box
-  with 0.25 (Sim. 1, 2) and 0.75 (Sim. 3), both matching its experiment. Between the rods, 0.75 comes
-  closer to §3.5 (README, sensitivity runs at 3 g: with 0.25 the long rods' bottom layers stall near
-  32 deg and the short rods stand at ~70 deg; with 0.75 the long rods reach 54 deg at 300-600 s and hold
-  40-55 deg to 1 400 s, the short ones stay near 55 deg, and at 1.5 g the lattice still survives). The
-  floor and walls keep 0.25.
+* ``friction`` = ``wall_friction`` = 0.75: Table 3.2 gives none; §3.3 (Table 3.1) ran the box with one
+  friction per simulation, 0.25 (Sim. 1, 2) or 0.75 (Sim. 3), both matching its experiment, and
+  ``rods_box`` applies it to rods and walls alike. 0.75 everywhere is what comes closest to §3.5 (README,
+  sensitivity runs at 3 g): the floor's friction decides whether the long rods stand. With 0.75 between
+  the rods but 0.25 at the floor (the default before 2026-12-13, evening) their bottom layers reach only
+  ~54 deg and hold 40-55 deg to 1 400 s; with 0.75 at the floor too they pass 60 deg by 200-300 s and
+  hold 70-76 deg from 600 s; with 0.25 everywhere they stall near 32 deg. At 1.5 g the lattice survives
+  with all of them.
 * ``gap`` = 1 mm: from the period 0.768 m = 32 x (23 + 1) mm; ``layer_gap`` = 0.05 mm between layers.
 * ``vor_max_angle`` = 90 deg: the bound of the Vertical Ordering Ratio (the rods can stand upright in
   the periodic cell; ``analysis.rods.max_angle_in_layer`` gives tighter bounds for confined layers).
@@ -73,7 +75,7 @@ PARAMS = (
           "the lattice", float, 0.0, 10.0),
     Param("perturb_planar", 1, "-", "1: perturb in the x-z plane only, the whole run then stays exactly planar "
           "(no rod ever leaves y = box_y / 2 or tilts across the box); 0: perturb in 3-D", int, 0, 1),
-    *contact_params(0.9, 5e-5, 0.75, 0.25, why_tc=" (not in the thesis: chosen, see rods_box)",
+    *contact_params(0.9, 5e-5, 0.75, 0.75, why_tc=" (not in the thesis: chosen, see rods_box)",
                     why_e=" (chosen: glass, Fig 2.10)"),
     *vibration_params(12.5, 3.0),
     *time_params(0.05, 1400.0),

@@ -22,7 +22,10 @@ Chosen values the thesis does not give (all parameters):
   species (the mixtures are "prepared in two separate halves"), 30.5 cm^3 in all = 270 Sph6, so the
   iso-volume mixtures SHS1-3 and SHS10-13 have 135 + 135 particles as the simulations of §4.3.
 * ``restitution`` = 0.95 and ``contact_time`` = 2e-5 s for the iso-volume sets too: §4.3 gives only
-  mu; these are the chapter's values (§4.5.2).
+  mu; these are the chapter's values (§4.5.2). §4.4, on the same vibration, checked three runs by
+  "decreasing ten times the time-step from 6e-4 to 6e-5" s without a change of the segregation
+  boundaries: values that cannot be time steps with t_c = 2e-5 s, so §4.3-4.4 probably ran softer
+  contacts; our validation runs' t_c = 2e-4 s lies within that range (README).
 * ``fill_packing`` = 0.15: solid fraction of the loose region the particles are generated in.
 * ``steps_per_contact`` = 20 (dt = 1e-6 s).
 

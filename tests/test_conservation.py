@@ -124,3 +124,46 @@ def test_rod_lying_on_floor_stays_flat_and_still(precision, taichi_opts):
     m = sim.model.particles.mass[0]
     kn = m * (np.pi ** 2 + np.log(0.3) ** 2) / 4e-3 ** 2
     assert s["overlap"][0] == pytest.approx(m * 9.81 / 2 / kn, rel=1e-3)
+
+
+@pytest.mark.parametrize("mu", [0.0, 0.1, 0.75])
+def test_tilted_rod_on_the_floor_tips_over_its_rolling_cap_or_falls_straight(mu, ti_f64):
+    """A rod (D 8.1 mm, L 23 mm) released from rest 30 deg off the vertical, its lower cap on the floor.
+    Frictionless floor: no horizontal force, so the centre of mass falls straight down. Floor friction
+    0.75 (more than the rod needs to hold; 0.3 holds too): the cap rolls without slipping,
+    x = x0 + r (th - th0) + (lambda/2) sin th, z = r + (lambda/2) cos th, and Lagrange's equation
+    J th'' + J'/2 th'^2 =
+    m g (lambda/2) sin th with J = I_perp + m ((r + lambda/2 cos th)^2 + (lambda/2 sin th)^2) gives x(t)
+    (agreement ~4e-5 with t_c 10 us). Friction 0.1 is too little: the cap slides back, the centre moves less."""
+    r, h, th0 = 0.00405, 0.00745, np.radians(30.0)
+    u = np.array([np.sin(th0), 0.0, np.cos(th0)])
+    x0 = np.array([0.0, 0.0, r + h * np.cos(th0)])       # lower cap just touching z = 0
+    p = particles([x0], r, h, axes=[u], density=2450.0)
+    planes = box_planes((-0.1, -0.1, 0.0), (0.1, 0.1, 0.1))[4:5]
+    sim = Simulation(model(p, e=0.3, tc=1e-5, mu=mu, n=20, planes=planes, domain=((-0.1,) * 3, (0.1,) * 3)))
+    T = 0.012
+    sim.step(int(round(T / sim.dt)))
+    s = sim.read()
+    dx = s["position"][0, 0] - x0[0]
+    th = np.arccos(quat_axis_np(s["orientation"])[0, 2])
+    assert th > th0 + 0.01                                    # it tipped over
+    if mu == 0.0:
+        assert abs(dx) < 1e-15 and s["velocity"][0, 0] == 0.0
+        return
+    m = sim.model.particles.mass[0]
+    i_perp = spherocylinder_inertia(r, h, 2450.0)[0]
+
+    def acc(y):
+        t, w = y
+        J = i_perp + m * ((r + h * np.cos(t)) ** 2 + (h * np.sin(t)) ** 2)
+        return np.array([w, (m * 9.81 * h * np.sin(t) + m * r * h * np.sin(t) * w * w) / J])
+
+    y, n = np.array([th0, 0.0]), 2000
+    for _ in range(n):                                        # RK4, dt = 6 us
+        k1 = acc(y); k2 = acc(y + T / n / 2 * k1); k3 = acc(y + T / n / 2 * k2); k4 = acc(y + T / n * k3)
+        y = y + T / n / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    x_ref = r * (y[0] - th0) + h * (np.sin(y[0]) - np.sin(th0))
+    if mu == 0.1:
+        assert 0.0 < dx < 0.5 * x_ref
+        return
+    assert dx == pytest.approx(x_ref, rel=1e-3) and th == pytest.approx(y[0], abs=1e-5)
