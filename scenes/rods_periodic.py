@@ -31,10 +31,11 @@ Chosen values the thesis does not give (all parameters):
   friction per simulation, 0.25 (Sim. 1, 2) or 0.75 (Sim. 3), both matching its experiment, and
   ``rods_box`` applies it to rods and walls alike. 0.75 everywhere is what comes closest to §3.5 (README,
   sensitivity runs at 3 g): the floor's friction decides whether the long rods stand. With 0.75 between
-  the rods but 0.25 at the floor (the default before 2026-12-13, evening) their bottom layers reach only
-  ~54 deg and hold 40-55 deg to 1 400 s; with 0.75 at the floor too they pass 60 deg by 200-300 s and
-  hold 70-76 deg from 600 s; with 0.25 everywhere they stall near 32 deg. At 1.5 g the lattice survives
-  with all of them.
+  the rods but 0.25 at the floor (the default until 2026-12-13) their bottom layers reach only ~54 deg
+  and hold 40-55 deg to 1 400 s; with 0.75 at the floor too they pass 60 deg by 200-300 s and hold
+  70-76 deg from 600 s; with 0.25 everywhere they stall near 32 deg. At 1.5 g the lattice survives with
+  all of them; the short rods (L 11.5 mm, 3 g) end at 55-58 deg. ``restitution`` = 0.95 (the thesis'
+  glass of §4.3) would bring them to 50 deg but hold the long rods at 59.5 deg.
 * ``gap`` = 1 mm: from the period 0.768 m = 32 x (23 + 1) mm; ``layer_gap`` = 0.05 mm between layers.
 * ``vor_max_angle`` = 90 deg: the bound of the Vertical Ordering Ratio (the rods can stand upright in
   the periodic cell; ``analysis.rods.max_angle_in_layer`` gives tighter bounds for confined layers).
