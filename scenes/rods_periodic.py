@@ -22,8 +22,9 @@ along the box would: a lattice so perturbed feels no force across the box, ever,
 exactly planar, to the bit (a 2-D simulation in a 3-D code). ``perturb_planar=0`` perturbs all three
 components of velocity and spin: rods then use the 0.9 mm clearance to tilt across the box (up to
 asin(0.9 mm / (L - D)): 3.5 deg for L = 23 mm, 15 deg for L = 11.5 mm) and wedge between the front and
-back walls, which slows the long rods' ordering and stands the short rods up (README, sensitivity runs).
-The thesis (§3.3-3.5) does not say which its runs were; the planar runs come closer to its trends.
+back walls, which slowed the long rods' ordering and stood the short rods up (README, sensitivity runs,
+made with the wall friction of 0.25 then in use; not repeated with 0.75). The thesis (§3.3-3.5) does not
+say which its runs were; the planar runs came closer to its trends.
 
 Chosen values the thesis does not give (all parameters):
 * ``restitution`` = 0.9 (glass, Fig 2.10) and ``contact_time`` = 5e-5 s, as in ``rods_box``.
