@@ -27,6 +27,12 @@ Chosen values the thesis does not give (all parameters):
   boundaries: values that cannot be time steps with t_c = 2e-5 s, so §4.3-4.4 probably ran softer
   contacts; our validation runs' t_c = 2e-4 s lies within that range (README).
 * ``fill_packing`` = 0.15: solid fraction of the loose region the particles are generated in.
+* ``fill_layers`` = 0 (automatic): the loose region is generated in horizontal slabs at least twice the
+  longest particle high (5 for IsoSim4, 9 for IsoSim10), each with an equal share of both species, so the
+  mixture starts "homogeneous" (§4.3) in height too. One random fill of the whole region (the generator
+  until 2026-12-13, ``fill_layers=1``) starts the two species' centres of mass a few percent apart by
+  chance (VSR 1 +- 0.07 for 135 + 135), and the fall keeps most of that: our first IsoSim10 runs started
+  at VSR 1.057 and stayed there.
 * ``steps_per_contact`` = 20 (dt = 1e-6 s).
 
 Series: ``vsr`` (eq 4.1 with the longer particles in the numerator, heights above the floor;
@@ -64,6 +70,9 @@ PARAMS = (
     Param("density", 450.0, "kg/m^3", "particle density (both species)", float, 0.0, None, True),
     Param("fill_packing", 0.15, "-", "solid fraction of the loose region the particles start in (chosen)",
           float, 0.01, 0.5),
+    Param("fill_layers", 0, "-", "horizontal slabs of the loose region, each generated with its share of both "
+          "species (a mixture homogeneous in height, §4.3); 0: as many as are twice the longest particle high",
+          int, 0, 10000),
     *contact_params(0.95, 2e-5, 0.75, 0.75, why_tc=" (§4.5.2)", why_e=" (§4.5.2)"),
     *vibration_params(50.0, 5.0),
     Param("sidewall_moves", False, "-", "the cylinder wall shakes with the floor (false: the floor only)", bool),
@@ -116,6 +125,38 @@ PRESETS = {
 }
 
 
+def fill_layer_count(v: dict, fill_height: float) -> int:
+    """Horizontal slabs the loose fill is generated in: ``fill_layers``, or with 0 as many as are at
+    least twice as high as the longest particle (at least one)."""
+    if v["fill_layers"] > 0:
+        return int(v["fill_layers"])
+    longest = max(v["long_length"], v["long_diameter"], v["short_length"], v["short_diameter"])
+    return max(1, int(fill_height // (2 * longest)))
+
+
+def _stratified_fill(R, z0, h, layers, radius, half, species, rng, inside):
+    """Random non-overlapping fill of the cylinder between z0 and z0 + h in ``layers`` equal slabs, each
+    holding an equal share (to one particle) of every species, so that the mixture starts homogeneous in
+    height: the heights of the centres of mass of the two species then differ by ~1/layers of what one
+    random fill of the whole region gives (VSR 1 +- 0.07 for 135 + 135 particles in one region). One slab
+    is one random fill of the whole region."""
+    if layers == 1:
+        return random_fill((-R, -R, z0), (R, R, z0 + h), radius, half, rng, inside=inside)
+    n = len(radius)
+    slab = np.empty(n, np.int64)
+    for k in np.unique(species):
+        idx = rng.permutation(np.nonzero(species == k)[0])
+        slab[idx] = np.arange(len(idx)) * layers // len(idx)
+    pos, q = np.zeros((n, 3)), np.zeros((n, 4))
+    dz = h / layers
+    for j in range(layers):
+        m = np.nonzero(slab == j)[0]
+        if len(m):
+            pos[m], q[m] = random_fill((-R, -R, z0 + j * dz), (R, R, z0 + (j + 1) * dz), radius[m], half[m], rng,
+                                       inside=inside)
+    return pos, q
+
+
 def build(v: dict, rng) -> Model:
     R = v["cylinder_diameter"] / 2
     specs = [(v["long_diameter"], v["long_length"], v["n_long"]),
@@ -135,9 +176,10 @@ def build(v: dict, rng) -> Model:
     def inside(points, r):
         return bool(np.all(np.hypot(points[:, 0], points[:, 1]) + r <= R - margin))
 
+    layers = fill_layer_count(v, h)
     for attempt in range(8):
         try:
-            pos, q = random_fill((-R, -R, margin), (R, R, margin + h), radius, half, rng, inside=inside)
+            pos, q = _stratified_fill(R, margin, h, layers, radius, half, species, rng, inside)
             break
         except ParameterError:
             if attempt == 7:

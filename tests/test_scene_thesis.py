@@ -99,8 +99,10 @@ def test_thesis_values_in_presets():
     for name, L in (("Sim4_3g", 0.023), ("Sim8_3g", 0.0129), ("Sim11_6g", 0.0115)):
         v = scenes.get("rods_periodic").resolve(name)
         assert v["length"] == L
-        assert rods_periodic.period(v) == pytest.approx(32 * (L + 0.001))
+        # §3.4: 0.768 m for Sim. 4, "reduced proportionally to the reduction in particle length"
+        assert rods_periodic.period(v) == pytest.approx(0.768 * L / 0.023)
     assert rods_periodic.period(scenes.get("rods_periodic").resolve("Sim4_3g")) == pytest.approx(0.768)
+    assert rods_periodic.tip_gap(scenes.get("rods_periodic").resolve("Sim4_3g")) == pytest.approx(0.001)
     v = scenes.get("shape_segregation").resolve("SHS2")
     assert (v["frequency"], v["density"], v["restitution"], v["friction"], v["contact_time"]) == \
         (25.0, 2500.0, 0.95, 0.95, 2e-5)
@@ -136,6 +138,32 @@ def test_iso_volume_geometry():
         for which in ("long", "short"):
             assert shape_segregation.particle_volume(v[f"{which}_diameter"], v[f"{which}_length"]) == \
                 pytest.approx(sph6, rel=0.01), (name, which)
+
+
+def test_shape_segregation_starts_homogeneous_in_height():
+    """§4.3 starts from a homogeneous mixture: generated in slabs, the two species' centres of mass start at
+    the same height to ~1 % (VSR within 0.03 of 1 over 8 seeds), against the few percent by which one random
+    fill of the whole region sets them apart (the IsoSim10 runs before the slabs started at VSR 1.057)."""
+    sc = scenes.get("shape_segregation")
+
+    def initial_vsr(layers, seed):
+        v = sc.resolve("IsoSim10", {"fill_layers": layers})
+        p = sc.build(v, np.random.default_rng(seed)).particles
+        z = p.position[:, 2]
+        return z[p.species == 0].mean() / z[p.species == 1].mean()
+
+    v = sc.resolve("IsoSim10")
+    assert shape_segregation.fill_layer_count(v, 0.13) == 9          # slabs >= 2 x the 7.1 mm rods
+    slabs = np.array([initial_vsr(0, s) for s in range(8)])
+    single = np.array([initial_vsr(1, s) for s in range(8)])
+    assert np.all(np.abs(slabs - 1) < 0.03), slabs
+    assert np.std(slabs) < np.std(single) / 3, (slabs, single)
+    p = sc.build(v, np.random.default_rng(0)).particles
+    z = p.position[:, 2]
+    edges = np.linspace(z.min(), z.max() + 1e-9, 10)   # 9 bands: even shares (one fill: 7-12 apart)
+    for lo, hi in zip(edges[:-1], edges[1:]):
+        band = (z >= lo) & (z < hi)
+        assert abs(np.sum(band & (p.species == 0)) - np.sum(band & (p.species == 1))) <= 2
 
 
 def test_rod_initial_states():
