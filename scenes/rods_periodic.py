@@ -2,9 +2,10 @@
 Table 3.2).
 
 Set-up: 256 spherocylinders D = 8.1 mm, total length L, rho = 2450 kg/m^3, start as a horizontal
-lattice of 8 layers of 32 rods lying end to end along x with a 1 mm gap between tips; the cell is
-periodic along x with period 32 (L + gap) (0.768 m for L = 23 mm, "scaled with L", §3.4) and 0.009 m
-thick between two flat walls (y). Floor and walls are shaken vertically at 12.5 Hz after
+lattice of 8 layers of 32 rods lying end to end along x with a gap of L/23 between tips (1 mm for
+L = 23 mm); the cell is periodic along x with period 32 (L + gap) = 0.768 m x L / 23 mm: 0.768 m for
+L = 23 mm and, as §3.4 says, "reduced proportionally to the reduction in particle length" (0.384 m for
+L = 11.5 mm); 0.009 m thick between two flat walls (y). Floor and walls are shaken vertically at 12.5 Hz after
 ``settle_time``; presets ``Sim<k>_<Gamma>g`` cover every (L, Gamma) of Table 3.2 (e.g. ``Sim4_3g``:
 L = 23 mm at 3 g) and shake for 1400 s (Fig 3.7, 3.8).
 
@@ -37,7 +38,9 @@ Chosen values the thesis does not give (all parameters):
   70-76 deg from 600 s; with 0.25 everywhere they stall near 32 deg. At 1.5 g the lattice survives with
   all of them; the short rods (L 11.5 mm, 3 g) end at 55-58 deg. ``restitution`` = 0.95 (the thesis'
   glass of §4.3) would bring them to 50 deg but hold the long rods at 59.5 deg.
-* ``gap`` = 1 mm: from the period 0.768 m = 32 x (23 + 1) mm; ``layer_gap`` = 0.05 mm between layers.
+* ``gap_over_length`` = 1/23: the period 0.768 m = 32 x (23 + 1) mm of Sim. 4, scaled in proportion to L
+  (§3.4). Until 2026-12-13 the gap was 1 mm for every L (period 32 (L + 1 mm), 4 % wider for L 11.5 mm);
+  the proportional cell raised the short rods' angle at 3 g by ~2 deg (README). ``layer_gap`` = 0.05 mm.
 * ``vor_max_angle`` = 90 deg: the bound of the Vertical Ordering Ratio (the rods can stand upright in
   the periodic cell; ``analysis.rods.max_angle_in_layer`` gives tighter bounds for confined layers).
 * ``energy_cycles`` = 5 vibration periods at the end of the run, sampled ``energy_samples_per_cycle``
@@ -69,7 +72,8 @@ PARAMS = (
     Param("n_layers", 8, "-", "lattice layers", int, 1, 10000),
     Param("diameter", 0.0081, "m", "rod diameter D", float, 0.0, None, True),
     Param("length", 0.023, "m", "total rod length L (tip to tip)", float, 0.0, None, True),
-    Param("gap", 0.001, "m", "gap between rod tips; period = n_per_layer (L + gap)", float, 0.0),
+    Param("gap_over_length", 1.0 / 23.0, "-", "gap between rod tips over the rod length L; period = "
+          "n_per_layer L (1 + gap_over_length), 0.768 m for L 23 mm, in proportion to L (§3.4)", float, 0.0, 10.0),
     Param("layer_gap", 5e-5, "m", "gap between lattice layers at the start (chosen)", float, 0.0),
     Param("box_y", 0.009, "m", "inner thickness of the box", float, 0.0, None, True),
     Param("density", 2450.0, "kg/m^3", "rod density", float, 0.0, None, True),
@@ -102,8 +106,14 @@ PRESETS = {
 }
 
 
+def tip_gap(v: dict) -> float:
+    """Gap between the tips of neighbouring rods in the initial lattice (m)."""
+    return v["gap_over_length"] * v["length"]
+
+
 def period(v: dict) -> float:
-    return v["n_per_layer"] * (v["length"] + v["gap"])
+    """Lateral period of the cell (m): n_per_layer (L + gap)."""
+    return v["n_per_layer"] * (v["length"] + tip_gap(v))
 
 
 def build(v: dict, rng) -> Model:
@@ -113,7 +123,7 @@ def build(v: dict, rng) -> Model:
     if D >= v["box_y"]:
         raise ParameterError(f"rods_periodic: diameter={D:g} m does not fit box_y={v['box_y']:g} m")
     P = period(v)
-    pos, q = rod_lattice(v["n_per_layer"], v["n_layers"], L, D, v["gap"], (0.0, 0.0, v["layer_gap"]),
+    pos, q = rod_lattice(v["n_per_layer"], v["n_layers"], L, D, tip_gap(v), (0.0, 0.0, v["layer_gap"]),
                          "horizontal", layer_gap=v["layer_gap"], y=v["box_y"] / 2)
     n = len(pos)
     u = v["perturb_speed"]
