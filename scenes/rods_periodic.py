@@ -36,8 +36,10 @@ Chosen values the thesis does not give (all parameters):
   the rods but 0.25 at the floor (the default until 2026-12-13) their bottom layers reach only ~54 deg
   and hold 40-55 deg to 1 400 s; with 0.75 at the floor too they pass 60 deg by 200-300 s and hold
   70-76 deg from 600 s; with 0.25 everywhere they stall near 32 deg. At 1.5 g the lattice survives with
-  all of them; the short rods (L 11.5 mm, 3 g) end at 55-58 deg. ``restitution`` = 0.95 (the thesis'
-  glass of §4.3) would bring them to 50 deg but hold the long rods at 59.5 deg.
+  all of them; the short rods (L 11.5 mm, 3 g) end at 56-60 deg (59 over 600-1 400 s). ``restitution``
+  = 0.95 (the thesis' glass of §4.3) would bring them to 50 deg but hold the long rods at 59.5 deg; the
+  whole glass set (e 0.95, friction 0.95 everywhere) gives 50-51 and 62 over 600-1 400 s, but 55 over
+  1 200-1 400 s for the long rods.
 * ``gap_over_length`` = 1/23: the period 0.768 m = 32 x (23 + 1) mm of Sim. 4, scaled in proportion to L
   (§3.4). Until 2026-12-13 the gap was 1 mm for every L (period 32 (L + 1 mm), 4 % wider for L 11.5 mm);
   the proportional cell raised the short rods' angle at 3 g by ~2 deg (README). ``layer_gap`` = 0.05 mm.

@@ -9,7 +9,8 @@ uniformly in a loose region inside the cylinder above the floor, and fall in (§
 Presets:
 * ``IsoSim4`` ... ``IsoSim10`` (Table 4.1, §4.3): 135 rods (D, elongation phi = (L - D)/D of Table
   4.1, all iso-volume with the sphere) + 135 spheres of 6.5 mm, rho 450 kg/m^3, 50 Hz, Gamma 5,
-  mu 0.75 (particles and walls); "the bottom wall is vibrated" (§4.3): ``sidewall_moves`` = false.
+  mu 0.75 (particles and walls), e 0.6 (chosen, below); "the bottom wall is vibrated" (§4.3):
+  ``sidewall_moves`` = false.
   They shake for 800 s, so that VSR is averaged over 600-800 s (eq 4.2).
 * ``SHS1`` ... ``SHS9`` (Tables 4.2-4.3) and ``SHS10`` ... ``SHS13`` (Tables 4.4-4.5): glass,
   rho 2500 kg/m^3, 25 Hz, A = 1.99 mm (Gamma = 5), e 0.95, mu 0.95, t_c 2e-5 s; the whole cylinder
@@ -21,9 +22,16 @@ Chosen values the thesis does not give (all parameters):
 * Particle counts of the glass mixtures (``n_long``, ``n_short``): equal solid volume of the two
   species (the mixtures are "prepared in two separate halves"), 30.5 cm^3 in all = 270 Sph6, so the
   iso-volume mixtures SHS1-3 and SHS10-13 have 135 + 135 particles as the simulations of §4.3.
-* ``restitution`` = 0.95 and ``contact_time`` = 2e-5 s for the iso-volume sets too: §4.3 gives only
-  mu; these are the chapter's values (§4.5.2). §4.4, on the same vibration, checked three runs by
-  "decreasing ten times the time-step from 6e-4 to 6e-5" s without a change of the segregation
+* ``restitution`` = 0.6 for the iso-volume sets (the scene's default; the glass presets set 0.95): §4.3
+  gives only mu and the density, 450 kg/m^3, which is that of a food particle, not of glass; 0.6 is the
+  thesis' own estimate for its cereals (§2.4.4, Fig 2.10: "about 0.6"). It decides the outcome (README,
+  validation runs, t_c 2e-4 s): with 0.6 the short rods of IsoSim9 rise (VSR 1.42 over 40-80 s) and the
+  long rods of IsoSim4 first rise, then sink (VSR 1.12 over the first 10 s, 0.69 over 50-100 s), as in
+  the inset of Fig 4.2; with the glass value 0.95 (until 2026-12-13) the long rods sink less (0.91) and
+  the short ones sink too (IsoSim9 0.94, IsoSim10 1.00 over 120-240 s).
+* ``contact_time`` = 2e-5 s for the iso-volume sets too: the chapter's value (§4.5.2). §4.4, on the
+  same vibration, checked three runs by "decreasing ten times the time-step from 6e-4 to 6e-5" s
+  without a change of the segregation
   boundaries: values that cannot be time steps with t_c = 2e-5 s, so §4.3-4.4 probably ran softer
   contacts; our validation runs' t_c = 2e-4 s lies within that range (README).
 * ``fill_packing`` = 0.15: solid fraction of the loose region the particles are generated in.
@@ -73,7 +81,8 @@ PARAMS = (
     Param("fill_layers", 0, "-", "horizontal slabs of the loose region, each generated with its share of both "
           "species (a mixture homogeneous in height, §4.3); 0: as many as are twice the longest particle high",
           int, 0, 10000),
-    *contact_params(0.95, 2e-5, 0.75, 0.75, why_tc=" (§4.5.2)", why_e=" (§4.5.2)"),
+    *contact_params(0.6, 2e-5, 0.75, 0.75, why_tc=" (§4.5.2)",
+                    why_e=" (chosen: the cereals' value of Fig 2.10 for the rho 450 sets; glass presets 0.95, §4.5.2)"),
     *vibration_params(50.0, 5.0),
     Param("sidewall_moves", False, "-", "the cylinder wall shakes with the floor (false: the floor only)", bool),
     *time_params(0.3, 800.0),

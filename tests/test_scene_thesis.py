@@ -103,6 +103,7 @@ def test_thesis_values_in_presets():
         assert rods_periodic.period(v) == pytest.approx(0.768 * L / 0.023)
     assert rods_periodic.period(scenes.get("rods_periodic").resolve("Sim4_3g")) == pytest.approx(0.768)
     assert rods_periodic.tip_gap(scenes.get("rods_periodic").resolve("Sim4_3g")) == pytest.approx(0.001)
+    assert scenes.get("shape_segregation").resolve("IsoSim9")["restitution"] == 0.6   # rho 450: cereal-like
     v = scenes.get("shape_segregation").resolve("SHS2")
     assert (v["frequency"], v["density"], v["restitution"], v["friction"], v["contact_time"]) == \
         (25.0, 2500.0, 0.95, 0.95, 2e-5)
