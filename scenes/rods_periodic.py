@@ -5,9 +5,9 @@ Set-up: 256 spherocylinders D = 8.1 mm, total length L, rho = 2450 kg/m^3, start
 lattice of 8 layers of 32 rods lying end to end along x with a gap of L/23 between tips (1 mm for
 L = 23 mm); the cell is periodic along x with period 32 (L + gap) = 0.768 m x L / 23 mm: 0.768 m for
 L = 23 mm and, as §3.4 says, "reduced proportionally to the reduction in particle length" (0.384 m for
-L = 11.5 mm); 0.009 m thick between two flat walls (y). Floor and walls are shaken vertically at 12.5 Hz after
-``settle_time``; presets ``Sim<k>_<Gamma>g`` cover every (L, Gamma) of Table 3.2 (e.g. ``Sim4_3g``:
-L = 23 mm at 3 g) and shake for 1400 s (Fig 3.7, 3.8).
+L = 11.5 mm); 0.009 m thick between two flat walls (y). Floor and walls are shaken vertically at
+12.5 Hz after ``settle_time``; presets ``Sim<k>_<Gamma>g`` cover every (L, Gamma) of Table 3.2 (e.g.
+``Sim4_3g``: L = 23 mm at 3 g) and shake for 1400 s (Fig 3.7, 3.8).
 
 The "very short inclined vibration" that perturbs the initial lattice (§3.5): the engine's Vibration
 has one fixed direction for the whole run, so it cannot be inclined for a moment and vertical
@@ -75,7 +75,8 @@ PARAMS = (
     Param("diameter", 0.0081, "m", "rod diameter D", float, 0.0, None, True),
     Param("length", 0.023, "m", "total rod length L (tip to tip)", float, 0.0, None, True),
     Param("gap_over_length", 1.0 / 23.0, "-", "gap between rod tips over the rod length L; period = "
-          "n_per_layer L (1 + gap_over_length), 0.768 m for L 23 mm, in proportion to L (§3.4)", float, 0.0, 10.0),
+          "n_per_layer L (1 + gap_over_length), 0.768 m for L 23 mm, in proportion to L (§3.4)",
+          float, 0.0, 10.0),
     Param("layer_gap", 5e-5, "m", "gap between lattice layers at the start (chosen)", float, 0.0),
     Param("box_y", 0.009, "m", "inner thickness of the box", float, 0.0, None, True),
     Param("density", 2450.0, "kg/m^3", "rod density", float, 0.0, None, True),

@@ -31,9 +31,9 @@ Chosen values the thesis does not give (all parameters):
   the short ones sink too (IsoSim9 0.94, IsoSim10 1.00 over 120-240 s).
 * ``contact_time`` = 2e-5 s for the iso-volume sets too: the chapter's value (§4.5.2). §4.4, on the
   same vibration, checked three runs by "decreasing ten times the time-step from 6e-4 to 6e-5" s
-  without a change of the segregation
-  boundaries: values that cannot be time steps with t_c = 2e-5 s, so §4.3-4.4 probably ran softer
-  contacts; our validation runs' t_c = 2e-4 s lies within that range (README).
+  without a change of the segregation boundaries: values that cannot be time steps with t_c = 2e-5 s,
+  so §4.3-4.4 probably ran softer contacts; our validation runs' t_c = 2e-4 s lies within that range
+  (README).
 * ``fill_packing`` = 0.15: solid fraction of the loose region the particles are generated in.
 * ``fill_layers`` = 0 (automatic): the loose region is generated in horizontal slabs at least twice the
   longest particle high (5 for IsoSim4, 9 for IsoSim10), each with an equal share of both species, so the
@@ -82,7 +82,8 @@ PARAMS = (
           "species (a mixture homogeneous in height, §4.3); 0: as many as are twice the longest particle high",
           int, 0, 10000),
     *contact_params(0.6, 2e-5, 0.75, 0.75, why_tc=" (§4.5.2)",
-                    why_e=" (chosen: the cereals' value of Fig 2.10 for the rho 450 sets; glass presets 0.95, §4.5.2)"),
+                    why_e=" (chosen: the cereals' value of Fig 2.10 for the rho 450 sets; glass presets "
+                          "0.95, §4.5.2)"),
     *vibration_params(50.0, 5.0),
     Param("sidewall_moves", False, "-", "the cylinder wall shakes with the floor (false: the floor only)", bool),
     *time_params(0.3, 800.0),

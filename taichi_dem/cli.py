@@ -174,7 +174,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--checkpoint-every", type=float, default=None, metavar="S",
                    help="simulated seconds between checkpoints (default: a tenth of the duration; always at exit)")
     r.add_argument("--preset", default=None, help="named parameter set (see 'show SCENE')")
-    r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a parameter (repeatable; of two --set for one KEY the last wins)")
+    r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a parameter (repeatable; of two --set for one KEY the last wins)")
     r.add_argument("--duration", type=float, default=None, help="simulated time in s (default: the scene's)")
     r.add_argument("--out", default=None, help="HDF5 run file (default runs/SCENE-PRESET.h5)")
     r.add_argument("--frames-every", type=float, default=None, help="seconds between frames")
