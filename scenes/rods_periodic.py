@@ -42,7 +42,7 @@ Chosen values the thesis does not give (all parameters):
   1 200-1 400 s for the long rods.
 * ``gap_over_length`` = 1/23: the period 0.768 m = 32 x (23 + 1) mm of Sim. 4, scaled in proportion to L
   (§3.4). Until 2026-12-13 the gap was 1 mm for every L (period 32 (L + 1 mm), 4 % wider for L 11.5 mm);
-  the proportional cell raised the short rods' angle at 3 g by ~2 deg (README). ``layer_gap`` = 0.05 mm.
+  the proportional cell changed the short rods' angle at 3 g by 0-2 deg (README). ``layer_gap`` = 0.05 mm.
 * ``vor_max_angle`` = 90 deg: the bound of the Vertical Ordering Ratio (the rods can stand upright in
   the periodic cell; ``analysis.rods.max_angle_in_layer`` gives tighter bounds for confined layers).
 * ``energy_cycles`` = 5 vibration periods at the end of the run, sampled ``energy_samples_per_cycle``

@@ -8,6 +8,7 @@ import pytest
 
 import scenes
 from analysis.rods import mean_angle_with_horizontal, rod_axis_from_quaternion
+from analysis.segregation import vsr
 from scenes import cereal_box, cereal_convection, rods_box, rods_periodic, shape_segregation
 from taichi_dem.cli import main as cli_main
 from taichi_dem.runner import run_scene
@@ -150,8 +151,7 @@ def test_shape_segregation_starts_homogeneous_in_height():
     def initial_vsr(layers, seed):
         v = sc.resolve("IsoSim10", {"fill_layers": layers})
         p = sc.build(v, np.random.default_rng(seed)).particles
-        z = p.position[:, 2]
-        return z[p.species == 0].mean() / z[p.species == 1].mean()
+        return vsr(p.position[:, 2], p.species == 0)          # species 0: the rods
 
     v = sc.resolve("IsoSim10")
     assert shape_segregation.fill_layer_count(v, 0.13) == 9          # slabs >= 2 x the 7.1 mm rods
