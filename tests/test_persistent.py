@@ -79,3 +79,26 @@ def test_lists_outgrowing_the_store_mid_run_grow_and_keep_the_springs():
     assert b.capacity_growths >= 1 and b.nb.capacity > 4
     assert a.capacity_growths == b.capacity_growths
     _assert_same(a, b)
+
+
+@pytest.mark.parametrize("steps_per_launch", [1, 4])
+def test_queued_launches_equal_one_launch_at_a_time_bit_for_bit(steps_per_launch):
+    """A GPU queues ``launch_batch`` launches before it reads the device once; the launches after the
+    one that raises the rebuild flag must do nothing, so that the host rebuilds at the same step as when
+    it reads the flag after every launch. Both on the CPU's launch path here: the same trajectory, the
+    same rebuilds, to the bit."""
+    runtime.init(precision="f32", threads=2, fast_math=False)
+    from taichi_dem.engine.simulation import Simulation
+
+    sc = scenes.get("bed")
+    v = sc.resolve("quick", {"n_x": 6, "n_z": 16, "box": 0.05, "settle_time": 0.05, "shake_time": 0.03})
+    out = []
+    for batch in (1, 13):
+        sim = Simulation(sc.build(v, np.random.default_rng(0)), steps_per_launch=steps_per_launch, persistent=False)
+        sim.launch_batch = batch
+        for k in (1, 37, 8000 - 38):
+            sim.step(k)
+        out.append(sim)
+    a, b = out
+    assert a.rebuilds >= 4
+    _assert_same(a, b)

@@ -3,6 +3,8 @@
 A mixin of :class:`taichi_dem.engine.simulation.Simulation`, which owns the wall fields (``plane_*``,
 ``wall_xi``, ``cyl``), the contact tables and the switches (``is_uniform_law``, ``vibrating``, ...)."""
 
+import math
+
 import taichi as ti
 
 from .contact import contact_force
@@ -92,8 +94,13 @@ class ContainerMixin:
             d = ti.Vector(ti.static(self.vib_dir))
             tau = t - t0
             if tau >= 0.0 and tau <= dur:
-                off = ti.cast(amp * ti.sin(w * tau), float) * d
-                vel = ti.cast(amp * w * ti.cos(w * tau), float) * d
+                # the phase reduced to [0, 2 pi) in f64, its sine in the kernels' float: SPIR-V (Vulkan)
+                # has no 64-bit sine, and the reduction keeps f32's error at ~4e-7 rad at any time
+                ph = w * tau
+                ph = ph - ti.floor(ph / (2.0 * math.pi)) * (2.0 * math.pi)
+                phf = ti.cast(ph, float)
+                off = ti.cast(amp, float) * ti.sin(phf) * d
+                vel = ti.cast(amp * w, float) * ti.cos(phf) * d
         return off, vel
 
     def container_motion(self, t: float):

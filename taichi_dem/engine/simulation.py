@@ -89,7 +89,9 @@ class Simulation(PairContactsMixin, NeighbourListsMixin, PersistentStepMixin, Co
                                float(vib.duration) if vib.duration is not None else 1e300)
             dn = np.asarray(vib.direction, float)
             self.vib_dir = tuple(map(float, dn / np.linalg.norm(dn)))
-        self.serial = self.n < 512          # tiny scenes: no thread-pool dispatch
+        on_cpu = runtime.current()["arch"] == "cpu"
+        # tiny scenes on a CPU: no thread-pool dispatch. Never on a GPU, where a serial loop is one thread
+        self.serial = on_cpu and self.n < 512
         # spheres: the pair pass also sums the owner's share, so the gather reads half the slots.
         # Rods keep the plain gather: with the shaft geometry inlined, the summed variant trips an
         # assertion in LLVM 15's SLP vectorizer inside Taichi 1.7.4 (f64).
@@ -100,13 +102,14 @@ class Simulation(PairContactsMixin, NeighbourListsMixin, PersistentStepMixin, Co
                                     (1 if self.serial or self.has_rods else 4))
         # CPU: many steps per launch, workers separated by barriers (persistent.py); the launch path
         # above stays for GPUs and as the fallback
-        on_cpu = runtime.current()["arch"] == "cpu"
         self.persistent = persistent_wanted(on_cpu, persistent)
         threads = int(ti.lang.impl.current_cfg().cpu_max_num_threads) if on_cpu else 1
         # never more workers than cores: a worker waiting at a barrier spins, and one whose core is
         # taken by another worker would make every barrier wait for the scheduler
         cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
         self.workers = 1 if self.serial else max(1, min(threads, cores))
+        # the launch path: launches queued before the host reads the device (a sync on a GPU)
+        self.launch_batch = 1 if on_cpu else 32
         self.max_steps_per_launch = int(min(20000, max(16, 2_000_000 // max(1, self.n))))   # ~1 s
         self.sync = ti.field(ti.i32, shape=())
         self.probe_fail = ti.field(ti.i32, shape=())
@@ -157,6 +160,8 @@ class Simulation(PairContactsMixin, NeighbourListsMixin, PersistentStepMixin, Co
             self.plane_moves.from_numpy(np.array([int(p[2]) for p in self.planes], np.int32))
         self.wall_xi.fill(0)
         self.flag = ti.field(ti.i32, shape=())   # bit 0: rebuild needed, bit 1: non-finite value seen
+        self.halt = ti.field(ti.i32, shape=())   # the launch path: the flag as a launch found it
+        self.steps_run = ti.field(ti.i32, shape=())   # the launch path: steps done since the host reset it
         # --- neighbour search ----------------------------------------------------------
         br = p.bounding_radius
         # default skin: a fifth of the mean bounding diameter (a rod's tips sweep further than its
@@ -217,17 +222,24 @@ class Simulation(PairContactsMixin, NeighbourListsMixin, PersistentStepMixin, Co
     def _advance(self, nb: ti.template(), c: ti.i32, b: ti.i32, dt: float, step0: ti.i64, dt64: ti.f64,
                  t0: ti.f64, ksteps: ti.template()):
         """``ksteps`` steps, two parallel loops each (the launch path: GPUs, and CPUs without the
-        persistent kernel of persistent.py)."""
+        persistent kernel of persistent.py). A launch that finds the rebuild (or non-finite) flag raised
+        does nothing, so that the host can queue several launches and read the device once after them
+        (:meth:`step`); ``steps_run`` counts the steps done."""
+        self.halt[None] = self.flag[None]     # serial, before the loops: one decision for the launch
         for sub in ti.static(range(ksteps)):
             bb = (b + sub) % 2
             t = self.time_at(step0 + sub, dt64, t0)
             off, wall_vel = self.container_phase(t)
             ti.loop_config(serialize=ti.static(self.serial))
             for i in range(self.n):
-                self.pair_pass(i, nb, c, bb, dt)
+                if self.halt[None] == 0:
+                    self.pair_pass(i, nb, c, bb, dt)
             ti.loop_config(serialize=ti.static(self.serial))
             for i in range(self.n):
-                self.advance_particle(i, nb, c, bb, dt, off, wall_vel, ksteps, t)
+                if self.halt[None] == 0:
+                    self.advance_particle(i, nb, c, bb, dt, off, wall_vel, ksteps, t)
+        if self.halt[None] == 0:
+            self.steps_run[None] += ksteps
 
     @ti.func
     def advance_particle(self, i, nb: ti.template(), c, b, dt, off, wall_vel, ksteps: ti.template(), t):
@@ -343,14 +355,23 @@ class Simulation(PairContactsMixin, NeighbourListsMixin, PersistentStepMixin, Co
             return
         done = 0
         while done < n:
-            k = self.steps_per_launch if n - done >= self.steps_per_launch else 1
-            b = self.state.buffer
-            self._advance(self.nb, self.nb_cur, b, self.dt, self.step_count, self.dt, self.time_origin, k)
-            if k % 2:
-                self.state.buffer = 1 - b
-            self.step_count += k
+            # up to launch_batch launches queued without a read back (a device sync on a GPU); those
+            # after the one that raises the flag do nothing, and steps_run says how many steps ran
+            b, s0 = self.state.buffer, self.step_count
+            self.steps_run[None] = 0
+            queued = 0
+            for _ in range(self.launch_batch):
+                if queued >= n - done:
+                    break
+                k = self.steps_per_launch if n - done - queued >= self.steps_per_launch else 1
+                self._advance(self.nb, self.nb_cur, (b + queued) % 2, self.dt, s0 + queued, self.dt,
+                              self.time_origin, k)
+                queued += k
+            ran = int(self.steps_run[None])
+            self.state.buffer = (b + ran) % 2
+            self.step_count += ran
             self.time = self.step_count * self.dt + self.time_origin
-            done += k
+            done += ran
             flag = self.flag[None]
             if flag:
                 if flag >= 2:
