@@ -70,6 +70,7 @@ class CellGrid:
     """Uniform grid over the domain; periodic along x and/or y when asked."""
 
     SCRATCH = ("cell_count", "cell_fill")   # zero between sorts (cleared again on restore)
+    HOW_IT_RUNS = ("serial",)               # chosen for the backend in use, not restored (Simulation's)
 
     def __init__(self, n: int, lo, hi, cell_size: float, periodic=(None, None), periodic_origin=(0.0, 0.0),
                  real=ti.f32, serial: bool = False):

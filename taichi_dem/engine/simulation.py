@@ -54,6 +54,13 @@ class Simulation(PairContactsMixin, NeighbourListsMixin, PersistentStepMixin, Co
                  DiagnosticsMixin):
     """A :class:`Model` on Taichi fields. Call :func:`taichi_dem.engine.runtime.init` first."""
 
+    # fields rewritten before they are read (the step kernels' counters and flags): not in checkpoints
+    SCRATCH = ("halt", "probe_fail", "run_info", "steps_run", "sync", "work")
+    # how this process runs the steps (backend, threads), not the state: a checkpoint written on one
+    # backend resumes on another with the choices of the one it resumes on
+    HOW_IT_RUNS = ("launch_batch", "max_steps_per_launch", "n_segments", "persistent", "serial",
+                   "steps_per_launch", "workers")
+
     def __init__(self, model: Model, steps_per_launch: int | None = None, force_rod_code: bool = False,
                  persistent: bool | None = None):
         if runtime.current() is None:

@@ -7,7 +7,9 @@ references, ``alive``, ...), of the neighbour store ``sim.nb`` (lists, reverse s
 tangential springs ``xi``, counts) and of the cell grid ``sim.grid`` (less the scratch fields a
 class names in ``SCRATCH``: pair results, cell counters); and every
 plain ``int``/``float``/``bool`` attribute of those objects (time, step_count, time_origin,
-rebuilds, nb_cur, buffer, capacity, ...). A field added to any of them later is saved too.
+rebuilds, nb_cur, buffer, capacity, ...). A field added to any of them later is saved too. The
+scalars a class names in ``HOW_IT_RUNS`` (serial loops, the persistent kernel, workers: choices
+of the backend) are saved but not restored, so a checkpoint resumes on another backend.
 
 Layout of a checkpoint group::
 
@@ -146,8 +148,9 @@ def restore_checkpoint(sim, h5group) -> dict:
             if tuple(f.shape) == () and arr.shape == (1,) + tuple(arr.shape[1:]):
                 arr = arr.reshape(arr.shape[1:])
             f.from_numpy(arr)
+        keep = getattr(type(obj), "HOW_IT_RUNS", ())     # the backend's choices stay this process's
         for k, v in get_json(g, "_scalars").items():
-            if hasattr(obj, k) and type(getattr(obj, k)) is type(v):
+            if k not in keep and hasattr(obj, k) and type(getattr(obj, k)) is type(v):
                 setattr(obj, k, v)
     grid = getattr(sim, "grid", None)
     if grid is not None:
