@@ -13,10 +13,10 @@ import math
 
 import numpy as np
 
-from .profile import ProfileError, analyze_profile, read_image, resolve_scale
+from .profile import ProfileError, analyze_profile, angle_with_error, read_image, resolve_scale
 from .imagemeta import read_meta
 
-__all__ = ["flank_angles", "heap_angle_from_image", "heap_angle_from_positions"]
+__all__ = ["flank_angles", "heap_flanks", "heap_angle_from_image", "heap_angle_from_positions"]
 
 
 def _fit(x, z):
@@ -30,7 +30,7 @@ def _fit(x, z):
     return float(b), float(a), int(keep.sum())
 
 
-def _walk(z, start, step, jump):
+def _walk(z, start, step, jump, max_gap=6):
     """Indices from ``start`` outward (``step`` = -1 or +1) while the profile stays finite and
     continuous (no jump larger than ``jump`` between neighbouring columns)."""
     idx = [start]
@@ -38,6 +38,8 @@ def _walk(z, start, step, jump):
     n = len(z)
     while 0 <= i + step < n:
         j = i + step
+        while 0 <= j + step < n and not np.isfinite(z[j]) and abs(j - i) < max_gap:
+            j += step  # a few columns left out (a wall line at the surface) do not end the flank
         if not np.isfinite(z[j]) or abs(z[j] - z[i]) > jump:
             break
         idx.append(j)
@@ -87,12 +89,51 @@ def flank_angles(x, z, lo: float = 0.2, hi: float = 0.8, base_z=None, apex_x=Non
             raise ProfileError(f"{side} flank of the heap has fewer than 3 points in the fit band")
         b, a, n = _fit(x[sel], z[sel])
         out[f"{side}_deg"] = math.degrees(math.atan(abs(b)))
+        out[f"{side}_err_deg"] = angle_with_error(x[sel], z[sel])[1]
         out[f"{side}_fit"] = (b, a)
         out[f"n_{side}"] = n
         bases.append(zb)
     out["base_z"] = bases
     out["angle_deg"] = 0.5 * (out["left_deg"] + out["right_deg"])
+    out["angle_err_deg"] = 0.5 * math.hypot(out["left_err_deg"], out["right_err_deg"])
     return out
+
+
+def heap_flanks(x, z, min_angle_deg: float = 3.0, **kwargs):
+    """:func:`flank_angles` of a profile when it is a heap, else None.
+
+    A heap: its top lies inside the middle 70 % of the profile's span, both flanks fall from it
+    by at least 6 % of the span at more than ``min_angle_deg``, and the tent of the two flank
+    lines over the foot, max(min(left, right), foot), fits the profile better than one straight
+    line (smaller RMS residual). A flank ends at a drop of 15 % of the span (``jump``). A flat or inclined bed with bumps fails the last test (lines
+    fitted to a bump's sides miss the rest of the bed)."""
+    x = np.asarray(x, float)
+    z = np.asarray(z, float)
+    ok = np.isfinite(x) & np.isfinite(z)
+    if ok.sum() < 20:
+        return None
+    xa, xb = float(x[ok].min()), float(x[ok].max())
+    span = xb - xa
+    kwargs.setdefault("jump", 0.15 * span)  # a bead's silhouette steps the profile, a pedestal's edge more
+    try:
+        fl = flank_angles(x, z, **kwargs)
+    except ProfileError:
+        return None
+    if not (xa + 0.15 * span < fl["apex_x"] < xb - 0.15 * span):
+        return None
+    (bl, al), (br, ar) = fl["left_fit"], fl["right_fit"]
+    if not (bl > 0 > br and min(fl["left_deg"], fl["right_deg"]) >= min_angle_deg):
+        return None
+    if fl["apex_z"] - max(fl["base_z"]) < 0.06 * span:
+        return None
+    tent = np.maximum(np.minimum(al + bl * x[ok], ar + br * x[ok]), min(fl["base_z"]))
+    slope, icpt = np.polyfit(x[ok], z[ok], 1)
+    rms_tent = float(np.sqrt(np.mean((z[ok] - tent) ** 2)))
+    rms_line = float(np.sqrt(np.mean((z[ok] - icpt - slope * x[ok]) ** 2)))
+    if not rms_tent < rms_line:
+        return None
+    fl["rms_tent_m"], fl["rms_line_m"] = rms_tent, rms_line
+    return fl
 
 
 def heap_angle_from_image(image, meta_or_scale=None, background=None, lo: float = 0.2, hi: float = 0.8,

@@ -27,6 +27,7 @@ import os
 import numpy as np
 
 from .imagemeta import read_meta
+from .walls import crop, remove_walls, wall_mask
 from .segmentation import (ProfileError, _as_bgr_float, _contrast, _cv2, estimate_background_color,  # noqa: F401
                            fit_background_model, foreground_mask, segment_material)
 
@@ -190,60 +191,163 @@ def read_image(path: str) -> np.ndarray:
     return img
 
 
-def resolve_scale(path: str, img: np.ndarray, scale, meta):
+def resolve_scale(path: str, img: np.ndarray, scale, meta, width_m=None, points=None):
+    """Metres per pixel (a float) or the image metadata (a dict), from, in this order: ``scale``
+    (m/px), ``width_m`` (the image -- already cropped to the region of interest -- spans that
+    many metres horizontally: crop to the container's inner walls), ``points`` ((u0, v0, u1, v1,
+    D): two pixels D metres apart), the metadata."""
+    given = [v is not None for v in (scale, width_m, points)]
+    if sum(given) > 1:
+        raise ProfileError("give one of --scale, --width-m and --scale-points")
     if scale is not None:
+        if not float(scale) > 0:
+            raise ProfileError(f"--scale must be > 0 metres per pixel, got {scale}")
         return float(scale)
+    if width_m is not None:
+        if not float(width_m) > 0:
+            raise ProfileError(f"--width-m must be > 0 metres, got {width_m}")
+        return float(width_m) / img.shape[1]
+    if points is not None:
+        u0, v0, u1, v1, d = (float(t) for t in points)
+        px = math.hypot(u1 - u0, v1 - v0)
+        if not (d > 0 and px >= 2):
+            raise ProfileError("--scale-points needs two points at least 2 pixels apart and a distance > 0 m")
+        return d / px
     if meta is not None and "metres_per_pixel" in meta:
         return meta
-    raise ProfileError(f"no pixel scale for {path}: the image has no taichi-dem metadata; "
-                       "pass --scale METRES_PER_PIXEL")
+    raise ProfileError(f"no pixel scale for {path}: the image has no taichi-dem metadata; pass --scale "
+                       "METRES_PER_PIXEL, --width-m (the width of the image or --roi in metres) or "
+                       "--scale-points u0,v0,u1,v1,METRES")
 
 
-def analyze_profile(image, meta_or_scale, x_range=None, background=None, meta=None, **kwargs) -> dict:
-    """:func:`profile_image` on an image array; ``meta`` supplies ``background_bgr`` if present."""
+def angle_with_error(x, z, blocks: int = 10):
+    """(angle, standard error) in degrees of the least-squares line through the points (x, z).
+
+    The error is the delete-one-block jackknife over ``blocks`` runs of consecutive points (in
+    x): neighbouring points of a profile are not independent (a bead spans many columns), and
+    the jackknife over blocks longer than a bead carries that correlation, where the textbook
+    standard error of the slope would not."""
+    x = np.asarray(x, float)
+    z = np.asarray(z, float)
+    order = np.argsort(x)
+    x, z = x[order], z[order]
+    theta = math.degrees(math.atan(np.polyfit(x, z, 1)[0]))
+    k = min(int(blocks), len(x) // 4)
+    if k < 3:
+        return theta, float("nan")
+    parts = np.array_split(np.arange(len(x)), k)
+    est = []
+    for part in parts:
+        keep = np.ones(len(x), bool)
+        keep[part] = False
+        est.append(math.degrees(math.atan(np.polyfit(x[keep], z[keep], 1)[0])))
+    est = np.array(est)
+    return theta, float(math.sqrt((k - 1) / k * np.sum((est - est.mean()) ** 2)))
+
+
+def _warnings(mask, edge, wall_cols, meta=None) -> list:
+    """What makes the profile doubtful, in words (empty when nothing does)."""
+    out = []
+    h, w = mask.shape
+    segs = np.asarray((meta or {}).get("walls_px") or [], float).reshape(-1, 4)
+    if len(segs):  # the container's span, not the image's, is where a surface is expected
+        w = max(1, int(min(w, segs[:, [0, 2]].max() + 1) - max(0, segs[:, [0, 2]].min())))
+    has = np.isfinite(edge)
+    top = has & (edge < 1.5)
+    if top.sum() > 0.05 * w:
+        out.append(f"material reaches the top of the image in {int(top.sum())} columns: the background "
+                   "may have been taken for material (try --roi, --background-color or --material-color)")
+    if mask.mean() > 0.9:
+        out.append("over 90 % of the image is taken for material (try --background-color B,G,R or --roi)")
+    if has.sum() < 0.2 * w:
+        out.append(f"only {int(has.sum())} of {w} columns have a surface (try --roi around the material)")
+    if wall_cols > 0.2 * max(has.sum() + wall_cols, 1):
+        out.append(f"{wall_cols} columns left out where the surface meets a drawn wall or coil")
+    return out
+
+
+def analyze_profile(image, meta_or_scale, x_range=None, background=None, meta=None, material=None,
+                    shadows=None, **kwargs) -> dict:
+    """:func:`profile_image` on an image array.
+
+    ``meta`` (the image metadata) supplies ``background_bgr`` and the container's lines
+    (``walls_px``, :mod:`analysis.walls`: painted over before the segmentation, and the columns
+    where the surface meets one are left out). ``material``: BGR colour(s) of the material
+    (:func:`foreground_mask`). ``shadows``: tolerate shadows and light on the background
+    (default: yes, except on taichi-dem's own renders, which have none).
+    """
     img = np.asarray(image)
     if background is None and meta is not None and meta.get("background_bgr") is not None:
         background = meta["background_bgr"]
-    mask, info = segment_material(img, background=background, return_info=True, **kwargs)
+    if shadows is None:
+        shadows = not (meta is not None and str(meta.get("format", "")).startswith("taichi-dem-image"))
+    walls = np.zeros(img.shape[:2], bool)
+    if img.ndim == 3 and meta is not None:
+        img, walls = remove_walls(img, meta)
+    mask, info = segment_material(img, background=background, return_info=True, material=material,
+                                  shadows=shadows, **kwargs)
     if not mask.any():
-        raise ProfileError("no granular material found in the image")
+        raise ProfileError("no granular material found in the image: try --material-color B,G,R (a bead's "
+                           "colour), --background-color B,G,R or --roi x0,y0,x1,y1 around the material")
     prof = surface_profile(mask, meta_or_scale, image=img, background_model=info["model"])
-    x, z = prof["x"], prof["z"]
+    x, z, edge = prof["x"], prof["z"], prof["v_edge"].copy()
+    n_wall = 0
+    if walls.any():
+        near = wall_mask(meta, img.shape, margin_px=3) if meta.get("walls_px") else \
+            _cv2().dilate(walls.astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)
+        cols = np.nonzero(np.isfinite(edge))[0]
+        rows = np.clip(np.floor(edge[cols]).astype(int), 0, img.shape[0] - 1)
+        bad = cols[near[rows, cols]]
+        n_wall = len(bad)
+        z = z.copy()
+        z[bad] = np.nan
+        edge[bad] = np.nan
     try:
         slope, intercept, n = _line_fit(x, z, x_range)
     except ProfileError:
         raise ProfileError("no material profile inside the x range" if x_range is not None
-                           else "no material profile found") from None
+                           else "no material profile found: try --roi or --material-color") from None
+    ok = np.isfinite(z) & np.isfinite(x)
+    if x_range is not None:
+        ok &= (x >= min(x_range)) & (x <= max(x_range))
+    angle, err = angle_with_error(x[ok], z[ok])
     width = np.nanmax(x) - np.nanmin(x)
     result = {
-        "x": x, "z": z, "u": prof["u"], "v_edge": prof["v_edge"],
-        "angle_deg": math.degrees(math.atan(slope)), "slope": slope, "intercept_m": intercept,
+        "x": x, "z": z, "u": prof["u"], "v_edge": edge,
+        "angle_deg": angle, "angle_err_deg": err, "slope": slope, "intercept_m": intercept,
         "n_points": n, "x_range": list(map(float, x_range)) if x_range is not None else None,
         "metres_per_pixel": prof["metres_per_pixel"],
         "local_slope": local_slope(x, z, max(0.05 * width, 5 * prof["metres_per_pixel"])),
         "background_bgr": info["background_bgr"], "threshold": info["threshold"],
-        "mask": mask,
+        "warnings": _warnings(mask, edge, n_wall, meta), "n_wall_columns": n_wall, "mask": mask,
     }
     return result
 
 
-def profile_image(path: str, scale=None, x_range=None, background=None, **kwargs) -> dict:
+def profile_image(path: str, scale=None, x_range=None, background=None, roi=None, width_m=None,
+                  scale_points=None, **kwargs) -> dict:
     """Surface profile and mean slope angle of a side-view image file.
 
-    ``scale`` (metres per pixel) overrides the image metadata; without metadata it is required
-    (``ProfileError``, a ``ValueError``, otherwise). ``x_range`` (A, B) in metres limits the
-    mean-angle fit. ``background``: BGR colour; default the metadata ``background_bgr`` or an
-    estimate from the top rows. Returns a dict: ``x``, ``z`` (arrays per column, metres, NaN
-    without material), ``angle_deg`` (least-squares line, positive rising to the right),
-    ``slope``, ``local_slope`` (per column), ``n_points``, ``metres_per_pixel``, ``u``,
-    ``v_edge`` (pixel coordinates of the profile), ``background_bgr``, ``mask``, ``image``.
+    ``roi`` (x0, y0, x1, y1) pixels: analyse that part only. The scale: ``scale`` (metres per
+    pixel), ``width_m`` or ``scale_points`` (see :func:`resolve_scale`) override the image
+    metadata; without metadata one is required (``ProfileError``, a ``ValueError``, otherwise).
+    ``x_range`` (A, B) in metres limits the mean-angle fit. ``background``: BGR colour; default
+    the metadata ``background_bgr`` or an estimate from the top rows; other keywords go to
+    :func:`analyze_profile`. Returns a dict: ``x``, ``z`` (arrays per column, metres, NaN
+    without material), ``angle_deg`` (least-squares line, positive rising to the right) and
+    ``angle_err_deg`` (its standard error), ``slope``, ``local_slope`` (per column),
+    ``n_points``, ``metres_per_pixel``, ``u``, ``v_edge`` (pixel coordinates of the profile,
+    in the region of interest), ``background_bgr``, ``warnings`` (list of str), ``mask``, ``image``.
     """
     img = read_image(path)
     meta = read_meta(path)
-    ms = resolve_scale(path, img, scale, meta)
+    if roi is not None:
+        img, meta = crop(img, meta, roi)
+    ms = resolve_scale(path, img, scale, meta, width_m, scale_points)
     res = analyze_profile(img, ms, x_range=x_range, background=background, meta=meta, **kwargs)
     res["image"] = path
-    res["scale_source"] = "argument" if scale is not None else "metadata"
+    res["roi"] = list(roi) if roi is not None else None
+    res["scale_source"] = "metadata" if isinstance(ms, dict) else "argument"
     return res
 
 
@@ -251,7 +355,7 @@ def to_jsonable(result: dict) -> dict:
     """The JSON-friendly part of a :func:`profile_image` result (NaN -> null, no mask)."""
     out = {}
     for k, v in result.items():
-        if k in ("mask", "u", "v_edge"):
+        if k in ("mask", "u", "v_edge", "image_array"):
             continue
         if isinstance(v, np.ndarray):
             v = [None if not np.isfinite(t) else float(t) for t in v.tolist()]
@@ -284,8 +388,9 @@ def write_profile_outputs(result: dict, csv_path=None, overlay_png_path=None, im
         if img.ndim == 2:
             img = cv2.cvtColor(img.astype(np.uint8), cv2.COLOR_GRAY2BGR)
         img = np.ascontiguousarray(img[:, :, :3].astype(np.uint8))
-        u = np.asarray(result["u"], float)
-        v = np.asarray(result["v_edge"], float)
+        x0, y0 = (result.get("roi") or (0, 0))[:2]  # the profile's pixels are the region of interest's
+        u = np.asarray(result["u"], float) + x0
+        v = np.asarray(result["v_edge"], float) + y0
         good = np.isfinite(v)
         thick = max(1, int(round(min(img.shape[:2]) / 400)))
         # draw the runs of consecutive columns as polylines, 4 fractional bits

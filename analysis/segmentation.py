@@ -94,12 +94,39 @@ def fit_background_model(image, bg_pixels: np.ndarray, degree: int = 2, max_samp
     return model
 
 
-def _contrast(img: np.ndarray, model: np.ndarray, smooth: float) -> np.ndarray:
+SHADOW_BRIGHTNESS = (0.4, 1.15)  # brightness ratios to the background model read as its shadow / light
+
+
+def _contrast(img: np.ndarray, model: np.ndarray, smooth: float, shadows: bool = False) -> np.ndarray:
+    """Distance of each pixel's colour to the background model (grey levels).
+
+    With ``shadows`` the background is allowed to be darker or lighter by a factor in
+    ``SHADOW_BRIGHTNESS`` without its chromaticity changing (a shadow cast on a wall, a light
+    gradient): the distance is the colour's chromatic distortion |I - a B| (a = <I, B> / |B|^2,
+    Horprasert et al. 1999) plus |B| times how far a lies outside that range."""
     cv2 = _cv2()
-    diff = img - model
     if smooth > 0:
-        diff = cv2.GaussianBlur(diff, (0, 0), smooth)
-    return np.sqrt((diff * diff).sum(axis=2))
+        img = cv2.GaussianBlur(img, (0, 0), smooth)
+    if not shadows:
+        diff = img - model
+        return np.sqrt((diff * diff).sum(axis=2))
+    bb = np.maximum((model * model).sum(axis=2), 1.0)
+    a = (img * model).sum(axis=2) / bb
+    cd = img - a[:, :, None] * model
+    lo, hi = SHADOW_BRIGHTNESS
+    out = np.maximum(np.maximum(lo - a, a - hi), 0.0) * np.sqrt(bb)
+    return np.sqrt((cd * cd).sum(axis=2) + out * out)
+
+
+def _nearer_material(img: np.ndarray, model: np.ndarray, material, smooth: float) -> np.ndarray:
+    """Pixels nearer (in colour) to one of the ``material`` colours than to the background model."""
+    cv2 = _cv2()
+    if smooth > 0:
+        img = cv2.GaussianBlur(img, (0, 0), smooth)
+    d_bg = ((img - model) ** 2).sum(axis=2)
+    mats = np.asarray(material, np.float32).reshape(-1, 3)
+    d_mat = np.min([((img - m) ** 2).sum(axis=2) for m in mats], axis=0)
+    return d_mat < d_bg
 
 
 def _threshold(contrast: np.ndarray, bg_pixels: np.ndarray, min_contrast: float, k_sigma: float) -> float:
@@ -144,15 +171,19 @@ def _flood_background(img: np.ndarray, border: str, tol: float) -> np.ndarray:
 
 
 def foreground_mask(image, background=None, border: str = "top", degree: int = 2, iterations: int = 3,
-                    smooth: float = 1.0, min_contrast: float = 12.0, k_sigma: float = 8.0, flood_tol: float = 3.0, fill_from_top: bool = True,
-                    return_info: bool = False):
+                    smooth: float = 1.0, min_contrast: float = 12.0, k_sigma: float = 8.0, flood_tol: float = 3.0,
+                    fill_from_top: bool = True, shadows: bool = False, material=None, return_info: bool = False):
     """Pixels that differ from the (smoothly varying) background: bool (H, W).
 
     ``background``: a BGR triple (starting colour of the model), or None to estimate it from
     the ``border`` band. The model is then refined ``iterations`` times as a polynomial of
     ``degree`` (1 in the first pass) fitted over the background pixels -- those connected to the
     top edge when ``fill_from_top``, else all non-foreground pixels -- eroded away from the
-    edges. With ``return_info`` also returns a dict with ``contrast`` (float map, distance to
+    edges. ``shadows``: a background darkened or lightened without changing colour stays
+    background (see :func:`_contrast`; for photographs, not for our renders, whose grey or dark
+    particles it could take for shadow). ``material``: one or more BGR colours of the material;
+    then a pixel is material when its colour is nearer to one of them than to the background
+    model (for images where the contrast threshold cannot decide). With ``return_info`` also returns a dict with ``contrast`` (float map, distance to
     the background model), ``model`` (the background image), ``threshold``.
     """
     cv2 = _cv2()
@@ -177,9 +208,9 @@ def foreground_mask(image, background=None, border: str = "top", degree: int = 2
             bg_guess[-band:] = bg_guess[:, :band] = bg_guess[:, -band:] = True
     fg = None
     for it in range(iterations + 1):
-        contrast = _contrast(img, model, smooth)
+        contrast = _contrast(img, model, smooth, shadows)
         thr = _threshold(contrast, bg_guess, min_contrast, k_sigma)
-        fg = contrast > thr
+        fg = contrast > thr if material is None else _nearer_material(img, model, material, smooth)
         if it == iterations:
             break
         bg = _top_connected_background(fg) if fill_from_top else ~fg

@@ -16,7 +16,9 @@ import numpy as np
 
 from analysis.imagemeta import read_meta
 from analysis.profile import ProfileError, profile_image, read_image, to_jsonable, write_profile_outputs
+from analysis.heap import heap_flanks
 from analysis.rod_angle import rod_angles_from_image
+from analysis.walls import parse_roi
 
 from ..render import VIEWS, render_run, viewer
 from ..render.frames import CLI_COLOR_MODES
@@ -99,14 +101,29 @@ class _Parser(argparse.ArgumentParser):
         raise _ArgError(message)
 
 
-def _parse_bgr(text: str):
+def _parse_bgr(text: str, option: str = "--background"):
     try:
         vals = [float(t) for t in text.replace(";", ",").split(",")]
     except ValueError:
-        raise _ArgError(f"--background expects B,G,R numbers, got {text!r}") from None
+        raise _ArgError(f"{option} expects B,G,R numbers, got {text!r}") from None
     if len(vals) != 3 or not all(0 <= v <= 255 for v in vals):
-        raise _ArgError(f"--background expects three values 0-255 as B,G,R, got {text!r}")
+        raise _ArgError(f"{option} expects three values 0-255 as B,G,R, got {text!r}")
     return vals
+
+
+def _parse_numbers(text: str, option: str, count: int):
+    try:
+        vals = [float(t) for t in text.split(",")]
+    except ValueError:
+        vals = []
+    if len(vals) != count or not all(np.isfinite(vals)):
+        raise _ArgError(f"{option} expects {count} comma-separated numbers, got {text!r}")
+    return vals
+
+
+def _warn(prog: str, warnings) -> None:
+    for w in warnings:
+        print(f"{prog}: warning: {w}", file=sys.stderr)
 
 
 def _fail(prog: str, message: str) -> int:
@@ -115,44 +132,71 @@ def _fail(prog: str, message: str) -> int:
 
 
 def cli_profile(argv=None) -> int:
-    """``taichi-dem profile IMAGE.png [--scale M] [--x-range A B] [--background B,G,R] [--json]
-    [--csv F] [--overlay F]``. Prints a short summary, or with ``--json`` one JSON object (keys
-    x, z in metres with null where no material, angle_deg, ...) as the last stdout line.
-    Returns 0, or 2 with a one-line message on stderr for bad input."""
+    """``taichi-dem profile IMAGE [--roi x0,y0,x1,y1] [--scale M | --width-m W | --scale-points
+    u0,v0,u1,v1,D] [--x-range A B] [--background-color B,G,R] [--material-color B,G,R] [--json]
+    [--csv F] [--overlay F]``. Prints a short summary (the fitted angle with its standard error;
+    a heap's two flanks and their mean), or with ``--json`` one JSON object (keys x, z in metres
+    with null where no material, angle_deg, angle_err_deg, heap, warnings, ...) as the last
+    stdout line. Doubts go to stderr as ``warning:`` lines (exit 0). Returns 0, or 2 with a
+    one-line message on stderr for bad input or an image it cannot read a surface from."""
     prog = "taichi-dem profile"
     p = _Parser(prog=prog, description="Surface profile and slope angle of a bed from a side-view image")
     p.add_argument("image")
+    p.add_argument("--roi", default=None, help="analyse only the pixels x0,y0,x1,y1 (x right, y down)")
     p.add_argument("--scale", type=float, default=None, help="metres per pixel (default: image metadata)")
+    p.add_argument("--width-m", type=float, default=None,
+                   help="the image (or --roi: crop it to the container's inner walls) spans W metres")
+    p.add_argument("--scale-points", default=None, help="u0,v0,u1,v1,D: two pixels D metres apart")
     p.add_argument("--x-range", type=float, nargs=2, metavar=("A", "B"), default=None,
                    help="x range in metres for the mean slope angle")
-    p.add_argument("--background", default=None, help="background colour B,G,R (default: estimated)")
+    p.add_argument("--background-color", "--background", dest="background", default=None,
+                   help="background colour B,G,R (default: estimated from the top of the image)")
+    p.add_argument("--material-color", default=None,
+                   help="colour B,G,R of the material: a pixel is material when nearer to it than to the background")
     p.add_argument("--json", action="store_true", help="print one JSON object as the last line")
     p.add_argument("--csv", default=None, help="write the profile as CSV (x_m,z_m,slope)")
     p.add_argument("--overlay", default=None, help="write a PNG with the profile drawn on the image")
     try:
         a = p.parse_args(argv)
-        bg = _parse_bgr(a.background) if a.background else None
-        if a.scale is not None and not a.scale > 0:
-            raise _ArgError("--scale must be > 0")
-        res = profile_image(a.image, scale=a.scale, x_range=a.x_range, background=bg)
+        bg = _parse_bgr(a.background, "--background-color") if a.background else None
+        mat = _parse_bgr(a.material_color, "--material-color") if a.material_color else None
+        pts = _parse_numbers(a.scale_points, "--scale-points", 5) if a.scale_points else None
+        roi = None
+        if a.roi:
+            h, w = read_image(a.image).shape[:2]
+            roi = parse_roi(a.roi, w, h)
+        res = profile_image(a.image, scale=a.scale, x_range=a.x_range, background=bg, roi=roi,
+                            width_m=a.width_m, scale_points=pts, material=mat)
+        res["heap"] = heap_flanks(res["x"], res["z"]) if a.x_range is None else None
         if a.csv or a.overlay:
             write_profile_outputs(res, a.csv, a.overlay, res["image"])
-    except (_ArgError, ProfileError, OSError) as e:
+    except (_ArgError, ProfileError, OSError, ValueError) as e:
         return _fail(prog, str(e).splitlines()[0] if str(e) else type(e).__name__)
+    _warn(prog, res["warnings"])
     z = res["z"]
     n_ok = int(np.isfinite(z).sum())
+    heap = res["heap"]
     if a.json:
-        print(json.dumps(to_jsonable(res), separators=(",", ":")))
-    else:
-        print(f"{a.image}: {n_ok}/{len(z)} columns with material, "
-              f"{res['metres_per_pixel']:.4g} m/px ({res['scale_source']})")
-        print(f"surface z: {np.nanmin(z):.4g} .. {np.nanmax(z):.4g} m, mean {np.nanmean(z):.4g} m")
-        rng = "" if res["x_range"] is None else f" over x in [{res['x_range'][0]:.4g}, {res['x_range'][1]:.4g}] m"
-        print(f"mean slope angle: {res['angle_deg']:.2f} deg{rng} ({res['n_points']} points)")
-        if a.csv:
-            print(f"profile CSV: {a.csv}")
-        if a.overlay:
-            print(f"overlay PNG: {a.overlay}")
+        out = to_jsonable(res)
+        out["heap"] = None if heap is None else {k: heap[k] for k in (
+            "left_deg", "right_deg", "angle_deg", "left_err_deg", "right_err_deg", "angle_err_deg", "apex_x",
+            "apex_z")}
+        print(json.dumps(out, separators=(",", ":")))
+        return 0
+    print(f"{a.image}: {n_ok}/{len(z)} columns with material, "
+          f"{res['metres_per_pixel']:.4g} m/px ({res['scale_source']})")
+    print(f"surface z: {np.nanmin(z):.4g} .. {np.nanmax(z):.4g} m, mean {np.nanmean(z):.4g} m")
+    if heap is not None:
+        print(f"heap: left flank {heap['left_deg']:.2f} +- {heap['left_err_deg']:.2f} deg, right flank "
+              f"{heap['right_deg']:.2f} +- {heap['right_err_deg']:.2f} deg, mean {heap['angle_deg']:.2f} "
+              f"+- {heap['angle_err_deg']:.2f} deg (apex at x = {heap['apex_x']:.4g} m)")
+    rng = "" if res["x_range"] is None else f" over x in [{res['x_range'][0]:.4g}, {res['x_range'][1]:.4g}] m"
+    print(f"{'one line through both flanks' if heap else 'mean slope angle'}: {res['angle_deg']:.2f} "
+          f"+- {res['angle_err_deg']:.2f} deg{rng} ({res['n_points']} points)")
+    if a.csv:
+        print(f"profile CSV: {a.csv}")
+    if a.overlay:
+        print(f"overlay PNG: {a.overlay}")
     return 0
 
 

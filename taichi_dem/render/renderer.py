@@ -246,11 +246,14 @@ class Renderer:
         image = self._image.to_numpy()
 
         segs = container_segments(container, view)
+        thickness = max(1, int(round(min(self.width, self.height) / 720)))
         if len(segs):
             seg_px = to_camera_pixels(segs.reshape(-1, 3), meta).reshape(-1, 2, 3)
             seg_px[..., 2] -= depth_offset
-            thickness = max(1, int(round(min(self.width, self.height) / 720)))
             draw_segments(image, self.depth(), seg_px, np.array(line_bgr, dtype=np.uint8), thickness)
+            # where the container's lines lie in the image, for the analyses (analysis.imagemeta)
+            meta.update(walls_px=_segments_2d(seg_px), wall_bgr=[int(c) for c in line_bgr],
+                        wall_thickness_px=int(thickness))
         meta.update(background_bgr=[int(c) for c in background_bgr], bounds=[float(b) for b in bounds],
                     n_drawn=int(n))
         return image, meta
@@ -270,6 +273,17 @@ class Renderer:
         hit = key != EMPTY_KEY
         out[hit] = (key[hit] >> 32) / self._depth_scale
         return out
+
+
+def _segments_2d(seg_px) -> list:
+    """Image segments [[u0, v0, u1, v1], ...] (pixel centres, 0.1 px) of 3-D camera-pixel segments
+    (K, 2, 3), without repeats and those that project to a point (a ring seen edge-on is one line)."""
+    uv = np.round(np.asarray(seg_px)[:, :, :2] * 10.0) / 10.0
+    a, b = uv[:, 0], uv[:, 1]
+    swap = (a[:, 0] > b[:, 0]) | ((a[:, 0] == b[:, 0]) & (a[:, 1] > b[:, 1]))
+    flat = np.where(swap[:, None], np.hstack([b, a]), np.hstack([a, b]))
+    flat = np.unique(flat[(flat[:, 0] != flat[:, 2]) | (flat[:, 1] != flat[:, 3])], axis=0)
+    return flat.tolist()
 
 
 _RENDERERS: dict = {}
