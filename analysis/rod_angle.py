@@ -3,7 +3,9 @@
 Pure NumPy / OpenCV. Rods (spherocylinders seen from the side, dark or light on a
 background) are segmented with :func:`analysis.profile.foreground_mask` (background model
 grown from the image borders, so lighting gradients are absorbed), labelled, and each blob's
-orientation is the principal axis of its second moments. A blob much larger than a single
+orientation is the principal axis of its second moments. Shaded rods (a render, a photograph)
+are first cut to their lit cores, which stay apart where the rods touch along their length
+(:func:`_shading_cores`). A blob much larger than a single
 rod (area > ``touch_area_ratio`` x the median single-rod area) or a poor spherocylinder
 (solidity below ``min_solidity``, aspect far below the expected one) is a group of touching
 rods: it is split by a marker watershed on the distance transform (markers: the cores of the
@@ -17,6 +19,7 @@ import math
 import numpy as np
 
 from .profile import ProfileError, foreground_mask
+from .walls import remove_walls
 
 __all__ = ["rod_angles_from_image", "blob_orientation"]
 
@@ -102,6 +105,31 @@ def _half_contrast_mask(image, background):
     return cv2.morphologyEx(mask.astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8)).astype(bool)
 
 
+def _shading_cores(image, fg, frac: float = 0.5) -> np.ndarray:
+    """The lit cores of shaded rods: the pixels of each blob brighter than ``frac`` of its
+    brightest interior pixels (95th percentile of max(B, G, R) over the pixels more than 2 px
+    inside the blob). A shaded cylinder is dark along its side away from the light and at its
+    outline, so two rods touching along their length keep apart in their cores; a flat-coloured
+    rod is all core."""
+    cv2 = _cv2()
+    img = np.asarray(image)
+    if img.ndim == 2:
+        img = img[:, :, None]
+    val = cv2.GaussianBlur(img[:, :, :3].max(axis=2).astype(np.float32), (0, 0), 1.0)
+    n, lab = cv2.connectedComponents(fg.astype(np.uint8), connectivity=8)
+    inner = cv2.distanceTransform(fg.astype(np.uint8), cv2.DIST_L2, 3) > 2.0
+    ref = np.zeros(n, np.float32)
+    sel = inner & (lab > 0)
+    order = np.argsort(lab[sel], kind="stable")
+    labs, vals = lab[sel][order], val[sel][order]
+    bounds = np.searchsorted(labs, np.arange(n + 1))
+    for k in range(1, n):
+        v = vals[bounds[k]:bounds[k + 1]]
+        ref[k] = np.percentile(v, 95) if len(v) else np.inf
+    core = fg & (val > frac * ref[lab])
+    return cv2.morphologyEx(core.astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8)).astype(bool)
+
+
 def _rod_kernel(D, L, theta):
     """Stadium (diameter D, total length L) rotated by theta (image coords), as a float kernel."""
     cv2 = _cv2()
@@ -159,7 +187,7 @@ def _split_template(blob, D, L, k, step_deg=2.0, max_miss=0.15):
 
 def rod_angles_from_image(image, meta=None, min_area_px=None, expected_aspect=None, background=None,
                           rod_diameter_px=None, touch_area_ratio=1.45, min_solidity=0.85,
-                          core_frac=0.55, split=True, max_group=4) -> dict:
+                          core_frac=0.55, split=True, max_group=6, expected=None, shading=True) -> dict:
     """Angles with the horizontal of the rods in an image.
 
     ``image``: BGR / grey array, or a bool mask of the rods. ``meta``: image metadata (its
@@ -174,7 +202,14 @@ def rod_angles_from_image(image, meta=None, min_area_px=None, expected_aspect=No
     used), ``n_flagged`` (blobs of touching rods that could not be split, left out),
     ``n_split`` (rods obtained by splitting), ``angles_deg`` (per rod used),
     ``orientation_deg`` ([0, 180), y up), ``centroids`` (u, v pixels), ``std_angle_deg``,
-    ``rod_diameter_px``, ``rod_area_px``, ``flagged_centroids``.
+    ``rod_diameter_px``, ``rod_area_px``, ``flagged_centroids``, ``mean_angle_err_deg`` (standard
+    error of the mean), ``expected`` (the count given), ``warnings`` (list of str: rods left out
+    in unsplit blobs amount to over 5 % of the rods, or the count differs from ``expected`` by
+    over 5 %).
+
+    ``shading``: split the rods by their lit cores (:func:`_shading_cores`) before anything else
+    (renders and photographs of shaded rods touching along their length); ``meta``'s container
+    lines (``walls_px``) are painted over first (:mod:`analysis.walls`).
     """
     cv2 = _cv2()
     arr = np.asarray(image)
@@ -183,7 +218,11 @@ def rod_angles_from_image(image, meta=None, min_area_px=None, expected_aspect=No
     else:
         if background is None and meta is not None and meta.get("background_bgr") is not None:
             background = meta["background_bgr"]
+        if arr.ndim == 3 and meta is not None:
+            arr = remove_walls(arr, meta)[0]
         mask = _half_contrast_mask(arr, background)
+        if shading:
+            mask = _shading_cores(arr, mask)
     n, lab, stats, cents = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
     areas = stats[1:, cv2.CC_STAT_AREA].astype(float)
     if len(areas) == 0:
@@ -223,7 +262,7 @@ def rod_angles_from_image(image, meta=None, min_area_px=None, expected_aspect=No
             return False
         return True
 
-    angles, orients, cents_out, flagged = [], [], [], []
+    angles, orients, cents_out, flagged, flagged_area = [], [], [], [], []
     n_split = 0
     pad = 3
     H, W = mask.shape
@@ -269,10 +308,21 @@ def rod_angles_from_image(image, meta=None, min_area_px=None, expected_aspect=No
             n_split += len(good)
         else:
             flagged.append((o["centroid"][0] + x0, o["centroid"][1] + y0))
+            flagged_area.append(o["area"])
     if not angles:
         raise ProfileError(f"no single rods found ({len(flagged)} blobs of touching rods left out)")
     angles = np.array(angles)
+    warnings = []
+    # rods in the blobs left out, counted by area
+    left_out = sum(flagged_area) / a_med
+    if left_out > 0.05 * (len(angles) + left_out):
+        warnings.append(f"{len(flagged)} blobs of touching rods (about {left_out:.0f} rods) could not be split "
+                        "and are left out of the mean: the angle may be biased")
+    if expected is not None and abs(len(angles) - int(expected)) > max(1, 0.05 * int(expected)):
+        warnings.append(f"{len(angles)} rods found, {int(expected)} expected")
     return {"mean_angle_deg": float(angles.mean()), "count": int(len(angles)), "n_flagged": len(flagged),
+            "expected": None if expected is None else int(expected), "warnings": warnings,
+            "mean_angle_err_deg": float(angles.std(ddof=1) / math.sqrt(len(angles))) if len(angles) > 1 else float("nan"),
             "n_split": n_split, "angles_deg": angles.tolist(), "orientation_deg": list(map(float, orients)),
             "std_angle_deg": float(angles.std()), "centroids": [list(map(float, c)) for c in cents_out],
             "flagged_centroids": [list(map(float, c)) for c in flagged],

@@ -18,7 +18,7 @@ from analysis.imagemeta import read_meta
 from analysis.profile import ProfileError, profile_image, read_image, to_jsonable, write_profile_outputs
 from analysis.heap import heap_flanks
 from analysis.rod_angle import rod_angles_from_image
-from analysis.walls import parse_roi
+from analysis.walls import crop, parse_roi
 
 from ..render import VIEWS, render_run, viewer
 from ..render.frames import CLI_COLOR_MODES
@@ -201,29 +201,42 @@ def cli_profile(argv=None) -> int:
 
 
 def cli_rod_angle(argv=None) -> int:
-    """``taichi-dem rod-angle IMAGE.png [--aspect L/D] [--background B,G,R] [--json]``: mean angle of
-    the rods with the horizontal. ``--json`` prints one JSON object as the last stdout line
-    (mean_angle_deg, count, n_flagged, n_split, std_angle_deg, angles_deg, ...). Returns 0,
-    or 2 with a one-line message on stderr for bad input."""
+    """``taichi-dem rod-angle IMAGE [--aspect L/D] [--expected N] [--roi x0,y0,x1,y1]
+    [--background-color B,G,R] [--json]``: mean angle of the rods with the horizontal. ``--json``
+    prints one JSON object as the last stdout line (mean_angle_deg, mean_angle_err_deg, count,
+    expected, n_flagged, n_split, std_angle_deg, angles_deg, warnings, ...). Doubts (many rods in
+    unsplit blobs, a count off the expected one) go to stderr as ``warning:`` lines (exit 0).
+    Returns 0, or 2 with a one-line message on stderr for bad input."""
     prog = "taichi-dem rod-angle"
     p = _Parser(prog=prog, description="Mean angle of rods with the horizontal from an image")
     p.add_argument("image")
     p.add_argument("--aspect", type=float, default=None, help="rod L/D, when known")
-    p.add_argument("--background", default=None, help="background colour B,G,R (default: estimated)")
+    p.add_argument("--expected", type=int, default=None, help="number of rods in the picture, when known")
+    p.add_argument("--roi", default=None, help="analyse only the pixels x0,y0,x1,y1 (x right, y down)")
+    p.add_argument("--background-color", "--background", dest="background", default=None,
+                   help="background colour B,G,R (default: estimated from the borders)")
     p.add_argument("--json", action="store_true", help="print one JSON object as the last line")
     try:
         a = p.parse_args(argv)
-        bg = _parse_bgr(a.background) if a.background else None
-        img = read_image(a.image)
-        res = rod_angles_from_image(img, meta=read_meta(a.image), expected_aspect=a.aspect, background=bg)
-    except (_ArgError, ProfileError, OSError) as e:
+        bg = _parse_bgr(a.background, "--background-color") if a.background else None
+        if a.aspect is not None and not a.aspect >= 1:
+            raise _ArgError(f"--aspect must be >= 1 (L/D of a spherocylinder), got {a.aspect}")
+        if a.expected is not None and a.expected < 1:
+            raise _ArgError(f"--expected must be >= 1, got {a.expected}")
+        img, meta = read_image(a.image), read_meta(a.image)
+        if a.roi:
+            img, meta = crop(img, meta, parse_roi(a.roi, img.shape[1], img.shape[0]))
+        res = rod_angles_from_image(img, meta=meta, expected_aspect=a.aspect, background=bg, expected=a.expected)
+    except (_ArgError, ProfileError, OSError, ValueError) as e:
         return _fail(prog, str(e).splitlines()[0] if str(e) else type(e).__name__)
     res["image"] = a.image
+    _warn(prog, res["warnings"])
     if a.json:
         print(json.dumps(res, separators=(",", ":")))
     else:
-        print(f"{a.image}: {res['count']} rods ({res['n_split']} from split blobs), "
+        exp = "" if a.expected is None else f" of {a.expected} expected"
+        print(f"{a.image}: {res['count']} rods{exp} ({res['n_split']} from split blobs), "
               f"{res['n_flagged']} blobs of touching rods left out")
-        print(f"mean angle with the horizontal: {res['mean_angle_deg']:.2f} deg "
+        print(f"mean angle with the horizontal: {res['mean_angle_deg']:.2f} +- {res['mean_angle_err_deg']:.2f} deg "
               f"(std {res['std_angle_deg']:.2f} deg)")
     return 0
