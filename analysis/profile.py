@@ -51,7 +51,8 @@ def _scale_meta(meta_or_scale, height: int) -> dict:
     return {"metres_per_pixel": s, "left_m": 0.0, "top_m": height * s}
 
 
-def _subpixel_edges(rows: np.ndarray, image: np.ndarray, model: np.ndarray, window: int) -> np.ndarray:
+def _subpixel_edges(rows: np.ndarray, image: np.ndarray, model: np.ndarray, window: int,
+                    max_shift: float) -> np.ndarray:
     """Sub-pixel edge (pixel-edge coordinates, 0 = top of row 0) per column by the area method.
 
     Along each column the fraction of material f(v) = <I - B, M - B> / |M - B|^2 is the
@@ -59,7 +60,9 @@ def _subpixel_edges(rows: np.ndarray, image: np.ndarray, model: np.ndarray, wind
     material colour M (median of 3 pixels just below the transition). For any monotone
     blurred step the edge lies at  a + sum_{v=a}^{b-1} (1 - f(v))  with a, b the window
     bounds. The window starts at the half-contrast crossing below the mask edge and is
-    re-centred on the estimate until it moves by less than a pixel.
+    re-centred on the estimate until it moves by less than a pixel. An estimate more than
+    ``max_shift`` pixels from the mask's edge (a textured or shadowed background misleads the
+    colour transition) is dropped: the mask's edge stays.
     """
     h, w = image.shape[:2]
     contrast = _contrast(image, model, 1.0)
@@ -75,7 +78,7 @@ def _subpixel_edges(rows: np.ndarray, image: np.ndarray, model: np.ndarray, wind
         r = r0 + int(hit[0]) if len(hit) else r0
         for _ in range(4):
             e = _area_edge(image[:, u], model[:, u], r, window, h)
-            if e is None or abs(e - r0) > 3 * window:
+            if e is None or abs(e - r0) > max_shift:
                 break
             out[u] = e
             if abs(e - r) < 1.0:
@@ -101,7 +104,7 @@ def _area_edge(col_img, col_bg, r, window, h, below=3):
 
 
 def surface_profile(mask, meta_or_scale, image=None, background_model=None, window: int = 5,
-                    subpixel: bool = True) -> dict:
+                    subpixel: bool = True, max_shift=None) -> dict:
     """Top surface of the material per image column.
 
     ``mask``: bool (H, W) from :func:`segment_material`. ``meta_or_scale``: the image
@@ -121,7 +124,8 @@ def surface_profile(mask, meta_or_scale, image=None, background_model=None, wind
     rows = np.where(has, np.argmax(mask, axis=0), -1)
     edge = rows.astype(np.float64)
     if subpixel and image is not None and background_model is not None:
-        edge = _subpixel_edges(rows, _as_bgr_float(image), np.asarray(background_model, np.float32), window)
+        edge = _subpixel_edges(rows, _as_bgr_float(image), np.asarray(background_model, np.float32), window,
+                               3.0 * window if max_shift is None else float(max_shift))
     edge = np.where(has, edge, np.nan)
     u = np.arange(w)
     x = meta["left_m"] + (u + 0.5) * s
@@ -274,13 +278,14 @@ def analyze_profile(image, meta_or_scale, x_range=None, background=None, meta=No
     (``walls_px``, :mod:`analysis.walls`: painted over before the segmentation, and the columns
     where the surface meets one are left out). ``material``: BGR colour(s) of the material
     (:func:`foreground_mask`). ``shadows``: tolerate shadows and light on the background
-    (default: yes, except on taichi-dem's own renders, which have none).
+    (default: for images without metadata, photographs; taichi-dem's renders have no shadows); then
+    the sub-pixel refinement may move the mask's edge by 2.5 pixels at most.
     """
     img = np.asarray(image)
     if background is None and meta is not None and meta.get("background_bgr") is not None:
         background = meta["background_bgr"]
     if shadows is None:
-        shadows = not (meta is not None and str(meta.get("format", "")).startswith("taichi-dem-image"))
+        shadows = meta is None
     walls = np.zeros(img.shape[:2], bool)
     if img.ndim == 3 and meta is not None:
         img, walls = remove_walls(img, meta)
@@ -289,7 +294,8 @@ def analyze_profile(image, meta_or_scale, x_range=None, background=None, meta=No
     if not mask.any():
         raise ProfileError("no granular material found in the image: try --material-color B,G,R (a bead's "
                            "colour), --background-color B,G,R or --roi x0,y0,x1,y1 around the material")
-    prof = surface_profile(mask, meta_or_scale, image=img, background_model=info["model"])
+    prof = surface_profile(mask, meta_or_scale, image=img, background_model=info["model"],
+                           max_shift=2.5 if shadows else None)
     x, z, edge = prof["x"], prof["z"], prof["v_edge"].copy()
     n_wall = 0
     if walls.any():

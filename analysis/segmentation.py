@@ -94,7 +94,7 @@ def fit_background_model(image, bg_pixels: np.ndarray, degree: int = 2, max_samp
     return model
 
 
-SHADOW_BRIGHTNESS = (0.4, 1.15)  # brightness ratios to the background model read as its shadow / light
+SHADOW_BRIGHTNESS = (0.3, 1.6)  # brightness ratios to the background model read as its shadow / light
 
 
 def _contrast(img: np.ndarray, model: np.ndarray, smooth: float, shadows: bool = False) -> np.ndarray:
