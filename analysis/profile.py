@@ -282,6 +282,8 @@ def analyze_profile(image, meta_or_scale, x_range=None, background=None, meta=No
     the sub-pixel refinement may move the mask's edge by 2.5 pixels at most.
     """
     img = np.asarray(image)
+    if meta is None and isinstance(meta_or_scale, dict):
+        meta = meta_or_scale
     if background is None and meta is not None and meta.get("background_bgr") is not None:
         background = meta["background_bgr"]
     if shadows is None:
