@@ -123,7 +123,10 @@ class NeighbourListsMixin:
     @ti.func
     def link_reverse_of(self, i, new: ti.template(), dst):
         """For each pair owned by a lower neighbour of i, the owner's slot (every list built); a pair
-        missing on the owner's side counts into ``new.missing``."""
+        missing on the owner's side counts into ``new.missing``. The count is summed here and added
+        once, after the loop: a global atomic inside a loop of run-time length stops that loop early on
+        Vulkan (Taichi 1.7.4 on Mesa's lavapipe: a rod's list linked to 3 of its lower neighbours)."""
+        miss = 0
         for a in range(new.own_start[dst, i]):
             j = new.idx[dst, i, a]
             q = new.own_start[dst, j]
@@ -136,7 +139,8 @@ class NeighbourListsMixin:
                 new.rev[dst, i, a] = q
             else:
                 new.rev[dst, i, a] = -1
-                ti.atomic_add(new.missing[None], 1)
+                miss += 1
+        ti.atomic_add(new.missing[None], miss)
 
     @ti.func
     def wrap_position(self, i, b):
