@@ -114,6 +114,11 @@ class ContactLaw:
                    np.full(s, friction if wall_friction is None else wall_friction), **kw)
 
     def validate(self):
+        for name in ("restitution", "contact_time", "friction"):
+            v = np.asarray(getattr(self, name), float)
+            if v.ndim != 2 or v.shape[0] != v.shape[1] or not np.array_equal(v, v.T):
+                raise ParameterError(f"{name} table must be square and symmetric (the pair (a, b) is the pair "
+                                     f"(b, a)), got {v.tolist()}")
         for name in ("restitution", "wall_restitution"):
             v = np.asarray(getattr(self, name))
             if np.any(v <= 0) or np.any(v > 1):
