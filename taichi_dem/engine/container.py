@@ -73,9 +73,11 @@ class ContainerMixin:
                     gap = 1e30
         else:
             if ti.static(self.has_cylinder):
-                gap, n_ = cylinder_gap(end, self.cyl[0], self.cyl[1], self.cyl[2])
+                rel = end
                 if ti.static(self.cyl[3] and self.vibrating):
+                    rel = end - off      # the cylinder moves with the container: position and velocity
                     moves = 1
+                gap, n_ = cylinder_gap(rel, self.cyl[0], self.cyl[1], self.cyl[2])
         return gap, n_, moves
 
     @ti.func
