@@ -5,7 +5,13 @@ import math
 
 import pytest
 
+import numpy as np
+
 from taichi_dem.app.runner import run_scene
+from taichi_dem.engine.model import ContactLaw, Model, Particles, Plane
+from taichi_dem.engine.simulation import Simulation
+
+from contact_probe import track
 
 
 def clamped_restitution(e: float) -> float:
@@ -38,13 +44,65 @@ def test_clamped_normal_force_matches_closed_form(ti_f64):
     assert r["normal_restitution"] == pytest.approx(expect, rel=0.01)
 
 
-def test_oblique_impact_with_spin_follows_eq_2_5(ti_f64):
-    # a sliding impact: friction slows the tangential motion and spins the sphere up; eq 2.5 counts the
-    # in-plane rotation and lateral motion, so it stays at or below the normal restitution's value
-    r = run_scene("impact", "quick", {"speed": 2.0, "incidence_deg": 40.0, "friction": 0.1}, precision="f64",
-                  progress=False)
-    vx, _, vz = r["rebound_velocity"]
-    assert vz > 0 and 0 < vx < 2.0 * math.sin(math.radians(40))
-    assert r["rebound_angular_velocity"][1] > 0         # rolling direction for motion along +x
-    assert r["normal_restitution"] == pytest.approx(0.6, rel=0.01)
-    assert 0.3 < r["restitution_measured"] < 1.0
+def oblique(target, e, mu, vt, vn, n=50, tc=1e-6, clamp=False):
+    """Sphere (R 3.6 mm) at (vt, 0, -vn) onto the plane z = 0 or onto a resting twin below it, no gravity,
+    dt = t_c / n. Returns the tangential relative velocity after / vt, the struck sphere's omega_y R / vt
+    and the normal restitution. t_c = 1 us: the overlap (at most v_n t_c / pi = 0.3 um) shortens the
+    lever arm R - xi_n / 2 of the contact point by < 1e-4 and the normal of a pair turns by < 1e-3 rad
+    while the centres roll on each other; the closed forms are those of point contacts (at t_c = 0.1 ms
+    the lever arm alone moves v_t'/v_t by -0.6 %)."""
+    r = 0.0036
+    gap = 0.2 * vn * tc
+    pos = [[0.0, 0.0, r + gap]] if target == "plane" else [[0.0, 0.0, 2 * r + gap], [0.0, 0.0, 0.0]]
+    vel = [[vt, 0.0, -vn]] + ([] if target == "plane" else [[0.0, 0.0, 0.0]])
+    p = Particles(position=pos, radius=[r] * len(pos), half_shaft=0.0, density=2500.0, species=0, velocity=vel)
+    law = ContactLaw.uniform(1, e, tc, mu, clamp_normal=clamp)   # k_t / k_n = 2/7, c_t / c_n = 1/2 (c = 0 at e = 1)
+    planes = [Plane((0, 0, 0), (0, 0, 1), False, "floor")] if target == "plane" else []
+    sim = Simulation(Model(particles=p, contact=law, dt=tc / n, gravity=(0.0, 0.0, 0.0), planes=planes,
+                           domain=((-0.02, -0.02, -0.01), (0.02, 0.02, 0.02))))
+
+    def rel(s, k):
+        v = s["velocity_half"]
+        return v[0, k] - (0.0 if target == "plane" else v[1, k])
+
+    def gap_of(s):
+        x = s["position"]
+        return [x[0, 2] - r if target == "plane" else np.linalg.norm(x[0] - x[1]) - 2 * r]
+
+    res = track(sim, gap_of, lambda s: [rel(s, 2)], steps=int(1.2 * n + 0.2 * n + 5))
+    s = sim.read()
+    assert res["touches"][0] == 1
+    return rel(s, 0) / vt, s["angular_velocity"][0, 1] * r / vt, res["restitution"][0]
+
+
+@pytest.mark.parametrize("target", ["plane", "particle"])
+def test_sticking_oblique_impact_reverses_the_contact_point_velocity(ti_f64, target):
+    """Chung & Ooi 2011, test 4 in the sticking limit: e = 1, no damping, k_t / k_n = 2/7 and mu large
+    enough never to slide (|f_t| / f_n = (2/7) v_t / v_n = 0.14 < mu = 1). The tangential oscillation of
+    the contact point (mass 2m/7 against a wall, m/7 for a pair) then has the normal one's frequency, so
+    the contact point's tangential velocity reverses in t_c: against the plane v_t' / v_t = 3/7 and
+    omega' R / v_t = 10/7; a sphere on a resting twin: relative v_t' / v_t = 3/7, omega_1' R / v_t = 5/7.
+    At the default n = 50 (before 2026-12 the spring integrated the velocity estimated at the current
+    time and was 2.6 % and 2.3 % off against the plane; it now integrates the leapfrog's half-step
+    velocities, like the overlap) within 0.5 %."""
+    tang, spin, en = oblique(target, 1.0, 1.0, 0.5, 1.0)
+    assert en == pytest.approx(1.0, rel=1e-3)
+    assert tang == pytest.approx(3 / 7, rel=5e-3)
+    assert spin == pytest.approx(10 / 7 if target == "plane" else 5 / 7, rel=5e-3)
+
+
+@pytest.mark.parametrize("target", ["plane", "particle"])
+@pytest.mark.parametrize("e", [1.0, 0.6])
+def test_gross_sliding_oblique_impact_takes_mu_times_the_normal_impulse(ti_f64, target, e):
+    """Chung & Ooi 2011, test 4 in the gross-sliding limit (mu = 0.1, v_t = 1.5 v_n: the contact point
+    slides throughout): the tangential impulse is mu times the normal one, Delta v_t = mu (1 + e) v_n
+    (relative velocity; against the plane), omega' = 5 mu (1 + e) v_n / (2 R) (plane) and half of it for
+    each of two spheres. With damping (e = 0.6) the unclamped normal force turns attractive just before
+    release, and friction takes mu |f_n| there as well: the closed form then holds for (1 + e) replaced
+    by the impulse it measures, 1 + e + 2 x the attractive part, so e = 0.6 is checked with the
+    normal force clamped (f_n >= 0) and the measured e. Within 1 % at n = 50."""
+    vt, vn, mu = 1.5, 1.0, 0.1
+    tang, spin, en = oblique(target, e, mu, vt, vn, clamp=e < 1)
+    dv = mu * (1 + en) * vn
+    assert (1 - tang) * vt == pytest.approx(dv, rel=1e-2)
+    assert spin * vt == pytest.approx(2.5 * dv if target == "plane" else 1.25 * dv, rel=1e-2)

@@ -118,9 +118,10 @@ class CanisterWallsMixin:
         return ti.cast(ang, float), ti.cast(speed, float)
 
     @ti.func
-    def canister_wall_forces(self, i, x, v, w, r, m, sp, t, dt):
-        """Force and torque on sphere i (centre x, velocity v, spin w, radius r, mass m, species sp)
-        from every coil and mesh at time t."""
+    def canister_wall_forces(self, i, x, v, w, vh, wh, r, m, sp, t, dt):
+        """Force and torque on sphere i (centre x, velocity v, spin w, those of the last step vh, wh,
+        radius r, mass m, species sp) from every coil and mesh at time t (a turning wall's surface
+        velocity serves for the last step as well)."""
         F = ti.Vector([0.0, 0.0, 0.0])
         T = ti.Vector([0.0, 0.0, 0.0])
         zero = ti.Vector([0.0, 0.0, 0.0])
@@ -135,20 +136,20 @@ class CanisterWallsMixin:
                 slot = ti.static(self.coil_slot0 + ci)
                 if gap < 1.05 * r:
                     vw = speed * ax.cross(point - o)           # the wire's surface velocity
-                    f, tq = self.wall_contact(i, slot, x, x, v, w, r, m, sp, un, gap, vw, dt)
+                    f, tq = self.wall_contact(i, slot, x, x, v, w, vh, wh, r, m, sp, un, gap, vw, vw, dt)
                     F += f
                     T += tq
                 elif gap < 2.0 * r:
                     self.wall_xi[i, slot] = zero
         if ti.static(self.has_meshes):
             for mi in ti.static(range(self.n_meshes)):
-                f, tq = self.mesh_forces(i, mi, x, v, w, r, m, sp, t, dt)
+                f, tq = self.mesh_forces(i, mi, x, v, w, vh, wh, r, m, sp, t, dt)
                 F += f
                 T += tq
         return F, T
 
     @ti.func
-    def mesh_forces(self, i, mi: ti.template(), x, v, w, r, m, sp, t, dt):
+    def mesh_forces(self, i, mi: ti.template(), x, v, w, vh, wh, r, m, sp, t, dt):
         """Force and torque on sphere i from mesh mi: its contacts (one where the sphere touches an edge
         or a vertex shared by several triangles, :class:`MeshWall`), each with the wall law and a
         spring of its own. A contact takes the slot whose spring belonged to the contact of nearest
@@ -219,7 +220,7 @@ class CanisterWallsMixin:
                         vw = ti.Vector([0.0, 0.0, 0.0])
                         if ti.static(mc.turns):
                             vw = speed * ax.cross(q - o)
-                        f, tq = self.wall_contact(i, mc.slot0 + s, x, x, v, w, r, m, sp, un, gaps[k], vw, dt)
+                        f, tq = self.wall_contact(i, mc.slot0 + s, x, x, v, w, vh, wh, r, m, sp, un, gaps[k], vw, vw, dt)
                         F += f
                         T += tq
                         self.mesh_slot_normal[i, mc.nslot0 + s] = un

@@ -41,12 +41,33 @@ def step_fraction_in_contact(overlap, vn, dt):
 
 
 @ti.func
-def contact_force(un, overlap, vr, xi_old, kn, cn, kt, ct, mu, dt, clamp_normal: ti.template()):
+def step_fraction_since_last(overlap, vn_step, dt):
+    """Fraction of the last step [t - dt, t] during which the overlap was positive, the overlap taken
+    linear in time at the rate -vn_step of that step (vn_step > 0: separating): 1 for a lasting
+    contact, overlap / (|vn_step| dt) in the step it starts. It weights the tangential spring's
+    increment, which is the tangential displacement of the contact points over the time in contact."""
+    span = ti.abs(vn_step) * dt
+    f = 0.0
+    if overlap >= span:
+        f = 1.0
+    elif span > 0.0:
+        f = ti.min(1.0, ti.max(0.0, (overlap + ti.max(vn_step, 0.0) * dt) / span))
+    elif overlap > 0.0:
+        f = 1.0
+    return f
+
+
+@ti.func
+def contact_force(un, overlap, vr, vr_step, xi_old, kn, cn, kt, ct, mu, dt, clamp_normal: ti.template()):
     """Force on body 2 of a contact, the updated tangential spring, and the step fraction in contact.
 
     un: unit normal from body 1 to body 2; overlap: xi_n (m), eq 1.7, may be slightly negative
     for a contact that starts or ends within this step;
-    vr: velocity of body 2's contact point relative to body 1's (m/s), eq 1.3;
+    vr: velocity of body 2's contact point relative to body 1's (m/s), eq 1.3, estimated at the current
+    time (it drives the dashpots); vr_step: the same from the velocities that moved the bodies over the
+    last step (the leapfrog's v_{n-1/2} and omega_{n-1/2}): the spring integrates the displacement
+    the positions made, as the overlap does, which keeps the tangential oscillation as accurate as the
+    normal one (0.1 % at dt = t_c / 50; with vr instead, 2-3 %);
     xi_old: tangential spring of the previous step (m), projected here on the plane normal to ``un``; kn, cn, kt, ct: N/m and N s/m; mu: Coulomb coefficient.
     Returns (f, xi_new, w): f = (k_n xi_n + w c_n dxi_n/dt) un + k_t xi_t + w c_t dxi_t/dt
     (eq 1.5-1.6, w from :func:`step_fraction_in_contact`), with ||f_t|| <= mu ||f_n||; on sliding
@@ -61,8 +82,11 @@ def contact_force(un, overlap, vr, xi_old, kn, cn, kt, ct, mu, dt, clamp_normal:
         if ti.static(clamp_normal):
             fn = ti.max(fn, 0.0)
         vt = vr - vn * un
-        # history projected into the current tangent plane (as LAMMPS gran/hooke/history)
-        xi = xi_old - xi_old.dot(un) * un - w * vt * dt
+        vs_n = vr_step.dot(un)
+        vs = vr_step - vs_n * un
+        # history projected into the current tangent plane (as LAMMPS gran/hooke/history), plus the
+        # tangential displacement of the last step while in contact
+        xi = xi_old - xi_old.dot(un) * un - step_fraction_since_last(overlap, vs_n, dt) * vs * dt
         ft = kt * xi - w * ct * vt
         ft2 = ft.dot(ft)
         cap = mu * ti.abs(fn)

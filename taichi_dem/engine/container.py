@@ -29,18 +29,20 @@ class ContainerMixin:
         return kf, cf, mu
 
     @ti.func
-    def wall_contact(self, i, slot, end, x, v, w, r, m, sp, un, gap, wall_vel, dt):
+    def wall_contact(self, i, slot, end, x, v, w, vh, wh, r, m, sp, un, gap, wall_vel, wall_vel_step, dt):
         """Force and torque on particle i from one shaft end at distance ``gap`` from a wall (inward normal
-        ``un``)."""
+        ``un``); v, w and wall_vel at the current time, vh, wh (:meth:`step_velocities`) and wall_vel_step
+        over the last step (they drive the tangential spring, contact.py)."""
         ov = r - gap
         f = ti.Vector([0.0, 0.0, 0.0])
         torque = ti.Vector([0.0, 0.0, 0.0])
         c = end - (r - 0.5 * ov) * un
         vr = v + w.cross(c - x) - wall_vel
+        vr_step = vh + wh.cross(c - x) - wall_vel_step
         kf, cf, mu = self.wall_law(sp)
         kn = m * kf
         cn = m * cf
-        fc, xi, wgt = contact_force(un, ov, vr, self.wall_xi[i, slot], kn, cn, self.kt_over_kn * kn,
+        fc, xi, wgt = contact_force(un, ov, vr, vr_step, self.wall_xi[i, slot], kn, cn, self.kt_over_kn * kn,
                                     self.ct_over_cn * cn, mu, dt, ti.static(self.clamp_normal))
         self.wall_xi[i, slot] = xi
         f = fc

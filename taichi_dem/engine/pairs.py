@@ -53,11 +53,12 @@ class PairContactsMixin:
         return kf, cf, mu
 
     @ti.func
-    def pair_contact(self, i, j, b, c, k, nb: ti.template(), dt, x1, a1, v1, w1, r1, m1):
+    def pair_contact(self, i, j, b, c, k, nb: ti.template(), dt, x1, a1, v1, w1, vh1, wh1, r1, m1):
         """Contact of the pair owned by i (body 1) with j > i (body 2), list slot k: stores the force on
         body 2 (and its torque, or the common application point) and the overlap; returns force and
-        torque on body 1 (i). Body 1's centre, half shaft, velocity, spin, radius and mass come from the
-        caller, read once for all of i's pairs."""
+        torque on body 1 (i). Body 1's centre, half shaft, velocity, spin, the velocity and spin of its
+        last step (:meth:`step_velocities`), radius and mass come from the caller, read once for all of
+        i's pairs."""
         x2, y1, y2 = self.pair_points_from(x1, a1, j, b)
         r2 = self.state.radius[j]
         dv = y2 - y1
@@ -85,12 +86,14 @@ class PairContactsMixin:
         if touching:
             cp = y1 + (r1 - 0.5 * ov) * un       # common application point
             vr = (v2 + self.state.omega[b, j].cross(cp - x2)) - (v1 + w1.cross(cp - x1))
+            vh2, wh2 = self.step_velocities(j, b)
+            vr_step = (vh2 + wh2.cross(cp - x2)) - (vh1 + wh1.cross(cp - x1))
             m2 = self.state.mass[j]
             meff = m1 * m2 / (m1 + m2)
             kf, cf, mu = self.pair_law(i, j)
             kn = meff * kf
             cn = meff * cf
-            fc, xi, wgt = contact_force(un, ov, vr, nb.xi[c, i, k], kn, cn, self.kt_over_kn * kn,
+            fc, xi, wgt = contact_force(un, ov, vr, vr_step, nb.xi[c, i, k], kn, cn, self.kt_over_kn * kn,
                                         self.ct_over_cn * cn, mu, dt, ti.static(self.clamp_normal))
             nb.xi[c, i, k] = xi
             if ti.static(self.own_sums):   # the gather needs body 2's force and torque only
@@ -122,10 +125,11 @@ class PairContactsMixin:
             w1 = self.state.omega[b, i]
             r1 = self.state.radius[i]
             m1 = self.state.mass[i]
+            vh1, wh1 = self.step_velocities(i, b)
             for k in range(nb.own_start[c, i], nb.count[c, i]):
                 j = nb.idx[c, i, k]
                 if self.state.alive[j]:
-                    f1, t1 = self.pair_contact(i, j, b, c, k, nb, dt, x1, a1, v1, w1, r1, m1)
+                    f1, t1 = self.pair_contact(i, j, b, c, k, nb, dt, x1, a1, v1, w1, vh1, wh1, r1, m1)
                     fo += f1
                     to += t1
                 else:

@@ -225,6 +225,20 @@ class Simulation(PairContactsMixin, NeighbourListsMixin, PersistentStepMixin, Co
                 active = self.state.half_shaft[i] > 0.0
         return end, active
 
+    @ti.func
+    def step_velocities(self, i, b):
+        """Velocity and angular velocity that moved particle i over the last step, into buffer b: the
+        leapfrog's v_{n-1/2} and omega_{n-1/2} = I^-1 L_{n-1/2} (a rod's axis taken midway between the
+        step's two shafts). They drive the tangential springs (contact.py)."""
+        L = self.state.angmom[i]
+        wh = L * self.state.inv_i_perp[i]
+        if ti.static(self.has_rods):
+            if self.state.half_shaft[i] > 0.0:
+                ax = self.state.shaft[b, i] + self.state.shaft[1 - b, i]
+                if ax.dot(ax) > 0.0:
+                    wh = symmetric_top_omega(L, ax.normalized(), self.state.inv_i_perp[i], self.state.inv_i_axis[i])
+        return self.state.vhalf[i], wh
+
     @ti.kernel
     def _advance(self, nb: ti.template(), c: ti.i32, b: ti.i32, dt: float, step0: ti.i64, dt64: ti.f64,
                  t0: ti.f64, ksteps: ti.template()):
@@ -287,6 +301,7 @@ class Simulation(PairContactsMixin, NeighbourListsMixin, PersistentStepMixin, Co
                         else:                              # the common application point
                             T += self.min_image(ti.Vector([res[3], res[4], res[5]]) - x).cross(f)
                 # walls, per shaft end (planes, then the cylinder)
+                vh, wh = self.step_velocities(i, b)
                 for e in ti.static(range(self.n_ends)):
                     end, active = self.shaft_end(i, b, x, e)
                     if active:
@@ -295,16 +310,19 @@ class Simulation(PairContactsMixin, NeighbourListsMixin, PersistentStepMixin, Co
                             slot = wi * ti.static(self.n_ends) + e
                             if gap < 1.05 * r:
                                 vw = zero
+                                vw_step = zero
                                 if moves:
                                     vw = wall_vel
-                                f, tq = self.wall_contact(i, slot, end, x, v, w, r, m, sp, n_, gap, vw, dt)
+                                    vw_step = self.container_phase(t - 0.5 * dt)[1]
+                                f, tq = self.wall_contact(i, slot, end, x, v, w, vh, wh, r, m, sp, n_, gap, vw,
+                                                          vw_step, dt)
                                 F += f
                                 T += tq
                             elif gap < 2.0 * r:
                                 # leaving: a contact that ended cannot have moved a radius in one step
                                 self.wall_xi[i, slot] = zero
                 if ti.static(self.has_coils or self.has_meshes):   # spheres only (Model.validate)
-                    f, tq = self.canister_wall_forces(i, x, v, w, r, m, sp, t, dt)
+                    f, tq = self.canister_wall_forces(i, x, v, w, vh, wh, r, m, sp, t, dt)
                     F += f
                     T += tq
                 # --- integrate: semi-implicit Euler (leapfrog) on v_half and L_half; the velocities the
