@@ -16,7 +16,9 @@ H0 = speed^2 / (2 g). For the particle target eq 2.5 does not apply and
 ``restitution_measured`` is the normal restitution of the pair. Also ``normal_restitution``
 (-v_n'/v_n), ``contact_duration`` (first touch to last release, zero crossings of the gap
 interpolated linearly between steps), ``max_overlap``, ``rebound_velocity`` and
-``rebound_angular_velocity`` (after the last contact), ``n_contacts`` (separate touches).
+``rebound_angular_velocity`` (after the last contact), ``n_contacts`` (separate touches) and, for an
+oblique impact (tangential speed v_t along x), ``tangential_restitution`` v_t'/v_t (of the relative
+velocity for the particle target) and ``spin_ratio`` omega_y' R / v_t (particle 1's spin).
 """
 from __future__ import annotations
 
@@ -58,6 +60,9 @@ PRESETS = {
     "big": dict(diameter=0.0118, density=311.0),
     "rod": dict(shape="rod", diameter=0.0081, length=0.023, density=2450.0, tilt_deg=10.0),
     "head_on": dict(target="particle", speed=1.0),
+    # Chung & Ooi 2011 test 4, sticking: e = 1, k_t/k_n = 2/7, v_t/v_n = 1/2 (26.57 deg), mu = 1 > (2/7)(1/2):
+    # tangential_restitution -> 3/7, spin_ratio -> 10/7 (point contact, no gravity; here within ~0.6 %)
+    "oblique": dict(speed=1.0, incidence_deg=math.degrees(math.atan(0.5)), friction=1.0, restitution=1.0),
 }
 
 
@@ -169,6 +174,11 @@ def drive(ctx) -> dict:
     ctx.write_frame()
     v_out = after["velocity"]
     w_out = after["angular_velocity"]
+    vt_in = v_in[0, 0] - (v_in[1, 0] if target == "particle" else 0.0)
+    vt_out = v_out[0, 0] - (v_out[1, 0] if target == "particle" else 0.0)
+    tangential = {}
+    if vt_in != 0.0:
+        tangential = dict(tangential_restitution=float(vt_out / vt_in), spin_ratio=float(w_out[0, 1] * r / vt_in))
     if target == "plane":
         vn_in, vn_out = v_in[0, 2], v_out[0, 2]
         h0 = v["drop_height"] if v["speed"] == 0 else v["speed"] ** 2 / (2 * G)
@@ -184,7 +194,8 @@ def drive(ctx) -> dict:
     return dict(restitution_measured=restitution, normal_restitution=float(-vn_out / vn_in),
                 contact_duration=float(t_last - t_first), max_overlap=max_ov,
                 rebound_velocity=v_out[0].tolist(), rebound_angular_velocity=w_out[0].tolist(),
-                n_contacts=n_touch, prescribed_restitution=v["restitution"], prescribed_contact_time=v["contact_time"])
+                n_contacts=n_touch, prescribed_restitution=v["restitution"], prescribed_contact_time=v["contact_time"],
+                **tangential)
 
 
 SCENE = Scene(name="impact", summary="one sphere or rod dropped or launched onto a plane or a second particle (eq 2.5)",

@@ -106,3 +106,16 @@ def test_gross_sliding_oblique_impact_takes_mu_times_the_normal_impulse(ti_f64, 
     dv = mu * (1 + en) * vn
     assert (1 - tang) * vt == pytest.approx(dv, rel=1e-2)
     assert spin * vt == pytest.approx(2.5 * dv if target == "plane" else 1.25 * dv, rel=1e-2)
+
+
+def test_impact_scene_and_convergence_report_the_tangential_observables(ti_f64):
+    # the oblique preset at t_c = 1 us (point contact): the scene's observables against 3/7 and 10/7
+    r = run_scene("impact", "oblique", {"contact_time": 1e-6}, precision="f64", progress=False)
+    assert r["tangential_restitution"] == pytest.approx(3 / 7, rel=5e-3)
+    assert r["spin_ratio"] == pytest.approx(10 / 7, rel=5e-3)
+    from taichi_dem.app.convergence import run_convergence
+
+    rep = run_convergence("impact", ns=(10, 20), precisions=("f64",), progress=False)
+    assert {"tangential_restitution", "spin_ratio"} <= set(rep["reference"]["values"])
+    assert rep["reference"]["values"]["tangential_restitution"] == pytest.approx(3 / 7, rel=1e-2)
+    assert rep["rows"][0]["errors"]["tangential_restitution"] < 5e-3

@@ -71,9 +71,12 @@ def allow_past_stability_limit(model: Model, dt: float | None = None) -> PastLim
 # ---------------------------------------------------------------------------------------------- scenes
 # per scene: preset for --quick (and without), observables, seeds of the ensemble, series period (s)
 SCENE_CONFIG = {
-    "impact": dict(quick_preset="quick", full_preset="quick",
-                   observables=("restitution_measured", "normal_restitution", "contact_duration", "max_overlap"),
-                   seeds=(0,), note="one sphere dropped from 0.2 m onto a plane (quick preset), deterministic"),
+    "impact": dict(quick_preset="oblique", full_preset="oblique",
+                   observables=("restitution_measured", "normal_restitution", "contact_duration", "max_overlap",
+                                "tangential_restitution", "spin_ratio"),
+                   seeds=(0,), note="one sphere launched at 1 m/s, 26.6 deg off the normal, onto a plane, sticking "
+                                    "(oblique preset: e = 1, mu = 1, k_t/k_n = 2/7; point-contact closed form "
+                                    "v_t'/v_t = 3/7, omega' R/v_t = 10/7), deterministic"),
     "bed": dict(quick_preset="quick", full_preset="peers", observables=("settled_bed_top", "kinetic_energy"),
                 seeds=(0, 1, 2), series_every=0.005,
                 note="reduced bed (quick preset: 384 spheres, 0.35 s pour + 0.1 s shake at Gamma 2), not the "
