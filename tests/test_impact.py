@@ -52,7 +52,7 @@ def oblique(target, e, mu, vt, vn, n=50, tc=1e-6, clamp=False):
     while the centres roll on each other; the closed forms are those of point contacts (at t_c = 0.1 ms
     the lever arm alone moves v_t'/v_t by -0.6 %)."""
     r = 0.0036
-    gap = 0.2 * vn * tc
+    gap = 0.2037 * vn * tc          # first touch 0.185 into a step at n = 50
     pos = [[0.0, 0.0, r + gap]] if target == "plane" else [[0.0, 0.0, 2 * r + gap], [0.0, 0.0, 0.0]]
     vel = [[vt, 0.0, -vn]] + ([] if target == "plane" else [[0.0, 0.0, 0.0]])
     p = Particles(position=pos, radius=[r] * len(pos), half_shaft=0.0, density=2500.0, species=0, velocity=vel)
