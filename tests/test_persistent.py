@@ -11,24 +11,38 @@ import scenes
 from taichi_dem.engine import runtime
 
 
+def _chunks(steps):
+    """Uneven launches (1, 37, then 97 at a time): they end mid-way between rebuilds."""
+    out = [1, 37]
+    while sum(out) + 97 <= steps:
+        out.append(97)
+    return out + ([steps - sum(out)] if steps > sum(out) else [])
+
+
 def _pair(scene, preset, over, precision, threads, steps, capacity=None):
+    """The launch path and the persistent kernel in lockstep, compared (:func:`_assert_same`) after
+    every launch. Returns both and how many of those moments, after the fourth rebuild, had loaded
+    pair springs (the rods' contacts are sparse: a single final moment may have none)."""
     runtime.init(precision=precision, threads=threads, fast_math=False)
     from taichi_dem.engine.simulation import Simulation
 
     sc = scenes.get(scene)
     v = sc.resolve(preset, over)
-    out = []
+    sims = []
     for persistent in (False, True):
         m = sc.build(v, np.random.default_rng(0))
         if capacity is not None:
             m.neighbour_capacity = capacity
         sim = Simulation(m, steps_per_launch=1, persistent=persistent)
         assert sim.persistent is persistent
-        # uneven chunks: launches end mid-way between rebuilds
-        for k in (1, 37, steps - 38):
+        sims.append(sim)
+    loaded = 0
+    for k in _chunks(steps):
+        for sim in sims:
             sim.step(k)
-        out.append(sim)
-    return out
+        if _assert_same(*sims) and sims[0].rebuilds >= 4:
+            loaded += 1
+    return sims[0], sims[1], loaded
 
 
 def _assert_same(a, b):
@@ -45,15 +59,16 @@ def _assert_same(a, b):
     assert np.array_equal(a._lo, b._lo) and np.array_equal(a._hi, b._hi)
     for i in range(a.n):
         assert np.array_equal(a._xi[i, a._lo[i]:a._hi[i]], b._xi[i, b._lo[i]:b._hi[i]]), i
-    assert any(np.any(a._xi[i, a._lo[i]:a._hi[i]] != 0) for i in range(a.n))   # springs were loaded
+    assert np.array_equal(a.wall_xi.to_numpy(), b.wall_xi.to_numpy())
+    return any(np.any(a._xi[i, a._lo[i]:a._hi[i]] != 0) for i in range(a.n))   # springs loaded
 
 
 @pytest.mark.parametrize("case", [
     # 576 spheres on two workers, f32: pouring, then the floor shaken from 50 ms
     ("bed", "quick", {"n_x": 6, "n_z": 16, "box": 0.05, "settle_time": 0.05, "shake_time": 0.03}, "f32", 2, 8000),
     # 512 rods, periodic along x (positions wrapped inside the launch), two workers, f64; friction 0.25 and
-    # restitution 0.9 (not the scene's 0.95 and 0.95), rods and walls: with them the last step falls while
-    # rods touch with loaded springs, which are compared
+    # restitution 0.9 (not the scene's 0.95 and 0.95), rods and walls: rods touch with loaded springs at
+    # some of the launch ends, where those are compared
     ("rods_periodic", "quick", {"n_per_layer": 32, "n_layers": 16, "settle_time": 0.002, "friction": 0.25,
                                 "wall_friction": 0.25, "restitution": 0.9}, "f64", 2, 3000),
     # 32 rods: one worker, no pool
@@ -62,10 +77,10 @@ def _assert_same(a, b):
 ])
 def test_persistent_kernel_equals_the_launch_path_bit_for_bit(case):
     scene, preset, over, precision, threads, steps = case
-    a, b = _pair(scene, preset, over, precision, threads, steps)
+    a, b, loaded = _pair(scene, preset, over, precision, threads, steps)
     assert b.workers == (2 if b.n >= 512 else 1)
     assert a.rebuilds >= 4                        # the lists were rebuilt inside the launches
-    _assert_same(a, b)
+    assert loaded >= 1                            # loaded springs were carried and compared
     v = b.read()["velocity"]
     assert np.all(np.isfinite(v)) and np.abs(v).max() > 1e-3    # something moved
 
@@ -75,10 +90,10 @@ def test_lists_outgrowing_the_store_mid_run_grow_and_keep_the_springs():
     more after ~5 000 steps, so the persistent kernel stops, the host grows the store (lists and
     springs copied) and the run goes on exactly as the launch path's growth does."""
     over = {"n_x": 6, "n_z": 16, "box": 0.05, "settle_time": 0.06, "shake_time": 0.0}
-    a, b = _pair("bed", "quick", over, "f32", 2, 7000, capacity=4)
+    a, b, loaded = _pair("bed", "quick", over, "f32", 2, 7000, capacity=4)
     assert b.capacity_growths >= 1 and b.nb.capacity > 4
     assert a.capacity_growths == b.capacity_growths
-    _assert_same(a, b)
+    assert loaded >= 1
 
 
 @pytest.mark.parametrize("steps_per_launch", [1, 4])
@@ -101,4 +116,4 @@ def test_queued_launches_equal_one_launch_at_a_time_bit_for_bit(steps_per_launch
         out.append(sim)
     a, b = out
     assert a.rebuilds >= 4
-    _assert_same(a, b)
+    assert _assert_same(a, b)                     # with loaded springs
