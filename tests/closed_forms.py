@@ -12,3 +12,17 @@ def scaled_impact(e: float, tc: float, alpha: float):
     wd = math.sqrt(alpha * (math.pi ** 2 + le * le) - (alpha * le) ** 2) / tc
     t = math.pi / wd
     return math.exp(alpha * le * t / tc), t
+
+
+def capsule_by_slices(r: float, h: float, rho: float, n: int = 200_000):
+    """(mass, I_perp, I_axis) of a capsule (points within r of the segment z in [-h, h]) about its centre,
+    by slicing it normal to the axis, independently of eq 1.10: the slice at z is a disc of radius
+    a(z) = sqrt(r^2 - max(|z| - h, 0)^2), dm = rho pi a^2 dz, dI_axis = dm a^2 / 2,
+    dI_perp = dm (a^2 / 4 + z^2); midpoint rule on n slices (relative error ~1e-10 at n = 2e5)."""
+    import numpy as np
+
+    z = (np.arange(n) + 0.5) / n * 2 * (h + r) - (h + r)
+    dz = 2 * (h + r) / n
+    a2 = r * r - np.maximum(np.abs(z) - h, 0.0) ** 2
+    dm = rho * math.pi * a2 * dz
+    return float(dm.sum()), float((dm * (a2 / 4 + z * z)).sum()), float((dm * a2 / 2).sum())

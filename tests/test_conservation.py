@@ -3,9 +3,10 @@ import numpy as np
 import pytest
 
 from scenes.builders import random_fill, random_orientations
-from taichi_dem.engine.model import quat_axis_np, spherocylinder_inertia
+from taichi_dem.engine.model import quat_axis_np, spherocylinder_inertia, spherocylinder_mass
 from taichi_dem.engine.simulation import Simulation
 
+from closed_forms import capsule_by_slices
 from helpers import box_planes, model, particles
 
 
@@ -72,19 +73,31 @@ def test_elastic_rods_in_periodic_box_conserve_energy(ti_f64):
     assert np.abs(rel).max() < 5e-3
 
 
+@pytest.mark.parametrize("r, h", [(0.004, 0.0), (0.004, 0.012), (0.00405, 0.00745), (0.001, 0.03)])
+def test_spherocylinder_mass_and_inertia_match_a_sliced_capsule(r, h):
+    """Eq 1.10 (model.py) against the capsule integrated slice by slice (closed_forms.py): a sphere,
+    the thesis' rods (aspect 2.8) and a needle (aspect 31), where the shaft and cap terms dominate in turn."""
+    m, ip, ia = capsule_by_slices(r, h, 1000.0)
+    assert spherocylinder_mass(r, h, 1000.0) == pytest.approx(m, rel=1e-8)
+    got_ip, got_ia = spherocylinder_inertia(r, h, 1000.0)
+    assert got_ip == pytest.approx(ip, rel=1e-8) and got_ia == pytest.approx(ia, rel=1e-8)
+    if h == 0.0:
+        assert ip == pytest.approx(0.4 * m * r * r, rel=1e-8)      # the slices reproduce a solid sphere
+
+
 def test_torque_free_rod_precesses_with_constant_momentum_and_energy(ti_f64):
     axis = np.array([0.0, 0.0, 1.0])
     omega = np.array([3.0, 0.0, 10.0])               # not along a principal axis
     p = particles([[0, 0, 0]], 0.004, 0.012, axes=[axis], angular_velocity=[omega])
     sim = Simulation(model(p, tc=1e-3, gravity=(0, 0, 0), domain=((-0.1,) * 3, (0.1,) * 3)))
-    ip, ia = spherocylinder_inertia(0.004, 0.012, 1000.0)
+    _, ip, ia = capsule_by_slices(0.004, 0.012, 1000.0)      # the reference, not eq 1.10's code
     L0 = ip * np.array([3.0, 0.0, 0.0]) + ia * np.array([0, 0, 10.0])
     e0 = sim.energies()["rotational"]
-    assert e0 == pytest.approx(0.5 * (ip * 9 + ia * 100), rel=1e-12)
+    assert e0 == pytest.approx(0.5 * (ip * 9 + ia * 100), rel=1e-8)
     # half a precession period: the axis has turned by pi about L
     sim.step(int(round(np.pi * ip / np.linalg.norm(L0) / sim.dt)))
     s = sim.read()
-    assert np.allclose(s["angular_momentum"][0], L0, rtol=1e-12)
+    assert np.allclose(s["angular_momentum"][0], L0, rtol=1e-8)
     assert sim.energies()["rotational"] == pytest.approx(e0, rel=1e-10)
     # the axis precesses about L at |L| / I_perp: the gyroscopic motion of a free symmetric top
     t = sim.time
@@ -151,7 +164,8 @@ def test_tilted_rod_on_the_floor_tips_over_its_rolling_cap_or_falls_straight(mu,
         assert abs(dx) < 1e-15 and s["velocity"][0, 0] == 0.0
         return
     m = sim.model.particles.mass[0]
-    i_perp = spherocylinder_inertia(r, h, 2450.0)[0]
+    m_ref, i_perp, _ = capsule_by_slices(r, h, 2450.0)
+    assert m == pytest.approx(m_ref, rel=1e-8)
 
     def acc(y):
         t, w = y
