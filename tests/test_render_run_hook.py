@@ -42,8 +42,13 @@ def test_generic_loop_images_every_interval(ti_f32, tmp_path):
     metas = [read_meta(p) for p in paths]
     assert np.allclose([m["time"] for m in metas], np.arange(6) * 0.01, atol=1e-9)
     assert len({m["metres_per_pixel"] for m in metas}) == 1           # one framing for the sequence
-    assert ctx.advance_to.__func__.__name__ == "advance_to" and not hook.attached
     assert abs(ctx.sim.time - 0.05) < 1e-9
+    # detached: the run goes on past three more render times and writes its own frames, no images
+    ctx.advance_to(0.08)
+    ctx.write_frame()
+    assert abs(ctx.sim.time - 0.08) < 1e-9 and not hook.attached
+    pngs = sorted(f for f in os.listdir(d) if f.endswith(".png"))
+    assert pngs == [os.path.basename(p) for p in paths] and hook.paths == paths
 
 
 def test_drive_that_steps_itself_and_default_directory(ti_f32, tmp_path, monkeypatch):
