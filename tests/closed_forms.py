@@ -26,3 +26,24 @@ def capsule_by_slices(r: float, h: float, rho: float, n: int = 200_000):
     a2 = r * r - np.maximum(np.abs(z) - h, 0.0) ** 2
     dm = rho * math.pi * a2 * dz
     return float(dm.sum()), float((dm * (a2 / 4 + z * z)).sum()), float((dm * a2 / 2).sum())
+
+
+def rod_tipping_on_its_cap(r: float, h: float, m: float, i_perp: float, th0: float, T: float, g: float = 9.81,
+                           n: int = 5000):
+    """A rod (radius r, half shaft h, mass m, I_perp) released from rest at th0 from the vertical, its
+    lower cap rolling without slipping on a floor: th(T) and the centre's horizontal travel by RK4 on
+    Lagrange's equation J th'' + J'/2 th'^2 = m g h sin th, J = I_perp + m ((r + h cos th)^2 + (h sin th)^2);
+    x = r (th - th0) + h (sin th - sin th0)."""
+    import numpy as np
+
+    def acc(y):
+        t, w = y
+        J = i_perp + m * ((r + h * np.cos(t)) ** 2 + (h * np.sin(t)) ** 2)
+        return np.array([w, (m * g * h * np.sin(t) + m * r * h * np.sin(t) * w * w) / J])
+
+    y, dt = np.array([th0, 0.0]), T / n
+    for _ in range(n):
+        k1 = acc(y); k2 = acc(y + dt / 2 * k1); k3 = acc(y + dt / 2 * k2); k4 = acc(y + dt * k3)
+        y = y + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    th = float(y[0])
+    return th, r * (th - th0) + h * (math.sin(th) - math.sin(th0))

@@ -6,7 +6,7 @@ from scenes.builders import random_fill, random_orientations
 from taichi_dem.engine.model import quat_axis_np, spherocylinder_inertia, spherocylinder_mass
 from taichi_dem.engine.simulation import Simulation
 
-from closed_forms import capsule_by_slices
+from closed_forms import capsule_by_slices, rod_tipping_on_its_cap
 from helpers import box_planes, model, particles
 
 
@@ -167,17 +167,8 @@ def test_tilted_rod_on_the_floor_tips_over_its_rolling_cap_or_falls_straight(mu,
     m_ref, i_perp, _ = capsule_by_slices(r, h, 2450.0)
     assert m == pytest.approx(m_ref, rel=1e-8)
 
-    def acc(y):
-        t, w = y
-        J = i_perp + m * ((r + h * np.cos(t)) ** 2 + (h * np.sin(t)) ** 2)
-        return np.array([w, (m * 9.81 * h * np.sin(t) + m * r * h * np.sin(t) * w * w) / J])
-
-    y, n = np.array([th0, 0.0]), 2000
-    for _ in range(n):                                        # RK4, dt = 6 us
-        k1 = acc(y); k2 = acc(y + T / n / 2 * k1); k3 = acc(y + T / n / 2 * k2); k4 = acc(y + T / n * k3)
-        y = y + T / n / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    x_ref = r * (y[0] - th0) + h * (np.sin(y[0]) - np.sin(th0))
+    th_ref, x_ref = rod_tipping_on_its_cap(r, h, m, i_perp, th0, T, n=2000)     # RK4, dt = 6 us
     if mu == 0.1:
         assert 0.0 < dx < 0.5 * x_ref
         return
-    assert dx == pytest.approx(x_ref, rel=1e-3) and th == pytest.approx(y[0], abs=1e-5)
+    assert dx == pytest.approx(x_ref, rel=1e-3) and th == pytest.approx(th_ref, abs=1e-5)

@@ -28,9 +28,10 @@ import math
 import numpy as np
 import pytest
 
+from closed_forms import capsule_by_slices, rod_tipping_on_its_cap
 from helpers import box_planes, particles
 from taichi_dem.app.convergence import PastLimitModel, allow_past_stability_limit
-from taichi_dem.engine.model import ContactLaw, Model, Particles, Plane, Vibration, quat_from_axis_np
+from taichi_dem.engine.model import ContactLaw, Model, Particles, Plane, Vibration, quat_axis_np, quat_from_axis_np
 from taichi_dem.engine.params import ParameterError
 
 ENERGY_TOL = 0.01
@@ -193,21 +194,34 @@ def test_rods_aspect(ti_f64, aspect):
 
 @pytest.mark.parametrize("config", ["parallel", "crossed", "collinear"])
 def test_rod_pairs(ti_f64, config):
+    """Head-on: one contact on the line of the centres (no torque), so besides the stability bounds
+    the pair rebounds with e = 0.9 exactly (measured within 1e-4 at n = 50) and does not turn."""
     r = run_case(rod_pair(config, speed=1.0, e=0.9), 4e-4, chunk=2)
-    v = r["sim"].read()["velocity"]
+    s = r["sim"].read()
     axis = {"parallel": 2, "crossed": 2, "collinear": 0}[config]
-    assert v[1, axis] > v[0, axis], "the rods did not bounce apart"
+    v = s["velocity_half"]
+    assert (v[1, axis] - v[0, axis]) / 1.0 == pytest.approx(0.9, rel=2e-3)
+    assert np.abs(s["angular_velocity"]).max() < 1e-9
 
 
 def test_rod_standing_on_tip(ti_f64):
+    """1.1 degrees off the vertical on its cap, friction 0.8 (enough to hold): it starts to topple as
+    the rolling-cap pendulum does (closed_forms.rod_tipping_on_its_cap); after 50 ms the tilt has
+    grown from 0.020 to 0.031 rad, matched within 7e-4 of the growth, and the centre has moved the
+    rolling distance (asserted: 3e-3)."""
     d, h = 0.004, 0.014
-    axis = np.array([[math.sin(0.02), 0.0, math.cos(0.02)]])     # 1.1 degrees off vertical
+    th0 = 0.02
+    axis = np.array([[math.sin(th0), 0.0, math.cos(th0)]])     # 1.1 degrees off vertical
     z = h * axis[0, 2] + d / 2 + 1e-6
     parts = particles([[0.0, 0.0, z]], d / 2, h, axis)
     m = floor_only(parts, e=0.5, mu=0.8, domain=((-0.05, -0.05, -0.01), (0.05, 0.05, 0.05)))
     r = run_case(m, 0.05, chunk=20)
-    ax = r["sim"].read()["orientation"]
-    assert np.all(np.isfinite(ax))
+    s = r["sim"].read()
+    th = float(np.arccos(quat_axis_np(s["orientation"])[0, 2]))
+    mass, i_perp, _ = capsule_by_slices(d / 2, h, 1000.0)
+    th_ref, x_ref = rod_tipping_on_its_cap(d / 2, h, mass, i_perp, th0, 0.05)
+    assert th - th0 == pytest.approx(th_ref - th0, rel=3e-3)
+    assert s["position"][0, 0] == pytest.approx(x_ref, rel=3e-3)
 
 
 def test_created_overlapping(ti_f64):
