@@ -134,6 +134,12 @@ class PairContactsMixin:
                     to += t1
                 else:
                     nb.result[i, k][6] = -1.0
+        else:
+            # taken out (a sink, or the API) since the last rebuild: its pairs are still listed, and a
+            # neighbour gathering from them must not find the force of the step before
+            for k in range(nb.own_start[c, i], nb.count[c, i]):
+                nb.result[i, k][6] = -1.0
+                nb.xi[c, i, k] = ti.Vector([0.0, 0.0, 0.0])
         if ti.static(self.own_sums):
             nb.own_force[i] = fo
             nb.own_torque[i] = to
