@@ -17,7 +17,7 @@ def _read(path: str):
     try:
         f = open_run(path)
     except OSError as e:
-        raise OSError(f"cannot read {path}: {e}") from None
+        raise OSError(str(e) if path in str(e) else f"cannot read {path}: {e}") from None
     with f:
         attrs = {k: (v.decode() if isinstance(v, bytes) else v.item() if isinstance(v, np.generic) else v)
                  for k, v in f.attrs.items()}

@@ -7,6 +7,7 @@ excluded, reported separately), plus the physics the peers agree on (kinetic ene
 from __future__ import annotations
 
 import json
+import sys
 import time
 
 import numpy as np
@@ -50,7 +51,7 @@ def run_bench(settle: int = 20000, shake: int = 20000, arch: str = "cpu", precis
             last_print = time.perf_counter()
             w = last_print - t1
             print(f"  bench: {done}/{total} steps, {model.particles.n * (done - sim.steps_per_launch) / w:.3g} "
-                  "particle-steps/s", flush=True)
+                  "particle-steps/s", file=sys.stderr, flush=True)
     wall = time.perf_counter() - t1
     s = sim.read()
     z = s["position"][:, 2] + model.particles.radius

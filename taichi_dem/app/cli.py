@@ -20,6 +20,18 @@ def _err(msg: str, code: int = 2) -> int:
     return code
 
 
+def _check_backend(args) -> None:
+    """--arch and --threads checked before anything is built or Taichi starts: threads below 1 and a
+    backend this machine lacks are refused (ParameterError); threads above the cores are capped, with a note."""
+    from ..engine import runtime
+
+    if getattr(args, "arch", None) is not None:
+        runtime.check_arch(args.arch)
+    args.threads, note = runtime.check_threads(args.threads)
+    if note:
+        print(f"taichi-dem: note: {note}", file=sys.stderr)
+
+
 def cmd_list(args, scenes) -> int:
     for name in scenes.names():
         sc = scenes.get(name)
@@ -50,6 +62,7 @@ def cmd_run(args, scenes) -> int:
     from .runner import run_scene
 
     overrides = parse_set(args.set)
+    _check_backend(args)
     if args.resume is None and args.scene is None:
         raise ParameterError("run: give a SCENE, or --resume RUN.h5")
     if args.resume is not None:
@@ -99,6 +112,7 @@ def cmd_run(args, scenes) -> int:
 def cmd_bench(args, scenes) -> int:
     from .bench import run_bench
 
+    _check_backend(args)
     r = run_bench(settle=args.settle, shake=args.shake, arch=args.arch, precision=args.precision,
                   threads=args.threads, steps_per_launch=args.steps_per_launch, rod_feature=args.rod_feature,
                   progress=not args.json, registry=scenes)

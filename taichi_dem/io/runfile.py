@@ -198,11 +198,16 @@ class RunWriter:
 
 def open_run(path: str) -> h5py.File:
     """Open a run file read-only, also one left "open for writing" by a killed run: by SWMR read,
-    else through a private copy with that mark cleared (the file itself is not touched)."""
+    else through a private copy with that mark cleared (the file itself is not touched). An OSError
+    names ``path``, never the private copy."""
     try:
         return h5py.File(path, "r")
+    except FileNotFoundError:
+        raise
     except OSError:
         pass
+    if not h5py.is_hdf5(path):
+        raise OSError(f"{path} is not an HDF5 file (run files are written by `taichi-dem run`)")
     try:
         return h5py.File(path, "r", swmr=True)
     except OSError:
@@ -215,6 +220,8 @@ def open_run(path: str) -> h5py.File:
         shutil.copyfile(path, tmp)
         clear_open_mark(tmp)
         return h5py.File(tmp, "r")   # the open file outlives its name (POSIX)
+    except OSError as e:
+        raise OSError(f"{path}: {str(e).replace(tmp, path)}") from None
     finally:
         os.unlink(tmp)
 

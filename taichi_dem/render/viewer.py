@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import os
+import socket
 
 import numpy as np
 
@@ -22,12 +23,51 @@ NEEDS = "taichi-dem view needs a display with Vulkan; none found here"
 COLOR_CYCLE = ("species", "tag", "speed")
 
 
+def _answers(family, address, timeout: float = 1.0) -> bool:
+    """Whether a socket server accepts a connection at ``address``."""
+    s = socket.socket(family, socket.SOCK_STREAM)
+    s.settimeout(timeout)
+    try:
+        s.connect(address)
+        return True
+    except OSError:
+        return False
+    finally:
+        s.close()
+
+
+def _x_server_answers(display: str) -> bool:
+    """Whether the X server named by ``DISPLAY`` (``[host]:n[.screen]``) accepts a connection: its
+    Unix socket /tmp/.X11-unix/Xn (also the abstract one) for a local display, TCP port 6000 + n else."""
+    host, sep, rest = display.rpartition(":")
+    num = rest.split(".")[0]
+    if not sep or not num.isdigit():
+        return False
+    if host in ("", "unix") or host.startswith("/"):
+        path = host if host.startswith("/") else f"/tmp/.X11-unix/X{num}"
+        return any(_answers(socket.AF_UNIX, a) for a in (path, "\0" + path))
+    return _answers(socket.AF_INET, (host, 6000 + int(num)))
+
+
+def _wayland_answers(env) -> bool:
+    name = env["WAYLAND_DISPLAY"]
+    path = name if name.startswith("/") else os.path.join(env.get("XDG_RUNTIME_DIR", ""), name)
+    return _answers(socket.AF_UNIX, path)
+
+
 def display_problem(environ=None) -> str | None:
-    """Why no window can open here (a short reason), or None when a display is set."""
+    """Why no window can open here (a short reason), or None when a display answers: ``DISPLAY`` or
+    ``WAYLAND_DISPLAY`` must be set and its server accept a connection (GLFW otherwise ends the
+    process with "cannot initialize GLFW", exit 1)."""
     env = os.environ if environ is None else environ
     if not env.get("DISPLAY") and not env.get("WAYLAND_DISPLAY"):
         return "neither DISPLAY nor WAYLAND_DISPLAY is set"
-    return None
+    if env.get("WAYLAND_DISPLAY") and _wayland_answers(env):
+        return None
+    if env.get("DISPLAY") and _x_server_answers(env["DISPLAY"]):
+        return None
+    names = " nor ".join(f"{k}={env[k]}" for k in ("DISPLAY", "WAYLAND_DISPLAY") if env.get(k))
+    return f"no display server answers at {names}"
 
 
 def sphere_chain(positions, orientations, radius, half_shaft, alive=None):
