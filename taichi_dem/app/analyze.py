@@ -1,4 +1,5 @@
-"""``taichi-dem analyze RUN.h5``: the scene's metrics as a table and JSON, plus time-series plots."""
+"""``taichi-dem analyze RUN.h5``: the scene's metrics as a table with units (or, with ``--json``, one
+JSON object and nothing else on stdout), plus time-series plots."""
 from __future__ import annotations
 
 import json
@@ -8,6 +9,26 @@ import sys
 import numpy as np
 
 from ..io.runfile import open_run
+from .plotting import axis_label, tidy_log_axes, unit_of
+
+
+def _json_default(o):
+    return o.tolist() if isinstance(o, np.ndarray) else str(o)
+
+
+def _cell(v) -> str:
+    if isinstance(v, float):
+        return f"{v:.6g}"
+    if isinstance(v, (list, tuple)) and v and all(isinstance(x, float) for x in v):
+        return "[" + ", ".join(f"{x:.6g}" for x in v) + "]"
+    return str(v)
+
+
+def print_table(rows: dict) -> None:
+    """``name  value  unit`` lines (the unit from the name, :func:`.plotting.unit_of`)."""
+    for k, v in rows.items():
+        u = unit_of(k) if isinstance(v, (int, float, list, tuple)) and not isinstance(v, bool) else ""
+        print(f"{k:32s} {_cell(v)} {u}".rstrip())
 
 
 def _read(path: str):
@@ -44,9 +65,22 @@ def _window_means(path: str, series: dict, window) -> dict:
         raise ValueError(f"{path}: {e}") from None
 
 
+def series_figure(t, v, name: str, title: str):
+    """One series against time: y labelled with its name and unit (``kinetic energy (J)``)."""
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    ax.plot(t, v)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel(axis_label(name))
+    ax.set_title(f"{title}: {name}")
+    fig.tight_layout()
+    return fig
+
+
 def analyze_run(path: str, json_only: bool = False, plots: bool = True, window=None) -> int:
-    """Print a run's metrics (table, then one JSON line); ``window`` = (t0, t1) s adds the mean of every
-    series over t0 < t <= t1 as ``<series>_mean`` and ``window``."""
+    """Print a run's metrics: a table with units, or with ``json_only`` one JSON object alone; ``window``
+    = (t0, t1) s adds the mean of every series over t0 < t <= t1 as ``<series>_mean`` and ``window``."""
     try:
         attrs, result, series, n_frames = _read(path)
         means = _window_means(path, series, window) if window else {}
@@ -74,12 +108,7 @@ def analyze_run(path: str, json_only: bool = False, plots: bool = True, window=N
             for k, v in series.items():
                 if k == "time" or k.startswith("coil_density_pitch"):   # the canister's: in its Fig 5.13
                     continue
-                fig, ax = plt.subplots(figsize=(6, 3.5))
-                ax.plot(series["time"], v)
-                ax.set_xlabel("time (s)")
-                ax.set_ylabel(k)
-                ax.set_title(f"{attrs.get('scene', '')} {attrs.get('preset', '')}: {k}")
-                fig.tight_layout()
+                fig = series_figure(series["time"], v, k, f"{attrs.get('scene', '')} {attrs.get('preset', '')}")
                 out = f"{base}_{k}.png"
                 fig.savefig(out, dpi=100)
                 plt.close(fig)
@@ -88,20 +117,19 @@ def analyze_run(path: str, json_only: bool = False, plots: bool = True, window=N
                 from .canister_figures import figures
                 written += figures(path)
     metrics["plots"] = written
-    if not json_only:
-        for k, v in metrics.items():
-            if k != "plots":
-                print(f"{k:32s} {v}")
-        for w in written:
-            print(f"wrote {w}")
-    print(json.dumps(metrics, default=lambda o: o.tolist() if isinstance(o, np.ndarray) else str(o)))
+    if json_only:
+        print(json.dumps(metrics, default=_json_default))
+        return 0
+    print_table({k: v for k, v in metrics.items() if k != "plots"})
+    for w in written:
+        print(f"wrote {w}")
     return 0
 
 
 def phase_diagram(paths, out_png: str, json_only: bool = False) -> int:
     """The phase diagram of thesis Fig 3.13 from finished ``rods_periodic`` runs: one point per run at
     (peak E_K / U_R, peak E_K / U_V), coloured by its Vertical Ordering Ratio, labelled by preset."""
-    from analysis.energy import phase_diagram_points, plot_phase_diagram
+    from analysis.energy import phase_diagram_points
 
     rows = []
     for path in paths:
@@ -114,39 +142,34 @@ def phase_diagram(paths, out_png: str, json_only: bool = False) -> int:
             print(f"taichi-dem: error: {path} is not a finished rods_periodic run", file=sys.stderr)
             return 2
         cfg = json.loads(a["config"])
-        rows.append(dict(run=path, label=f"{a.get('preset') or ''} {res['sim_time']:.0f}s".strip(),
+        rows.append(dict(run=path, label=_phase_label(a, res, cfg),
                          D=cfg["diameter"], L=cfg["length"], rho=cfg["density"], gamma=cfg["peak_acceleration"],
-                         peak_ek=res["peak_fluctuant_energy"], vor=res["vor"],
+                         seed=a.get("seed"), peak_ek=res["peak_fluctuant_energy"], vor=res["vor"],
                          bottom_layers_mean_angle=res["bottom_layers_mean_angle"]))
+    labels = [r["label"] for r in rows]
+    for r in rows:   # seeds of one configuration: the seed tells their points apart
+        if labels.count(r["label"]) > 1:
+            r["label"] += f", seed {r['seed']}"
     pts = phase_diagram_points([r["peak_ek"] for r in rows], np.array([r["D"] for r in rows]),
                                np.array([r["L"] for r in rows]), np.array([r["rho"] for r in rows]),
                                vor=[r["vor"] for r in rows], labels=[r["label"] for r in rows])
     try:
-        import matplotlib
-        matplotlib.use("Agg")
-        ax = plot_phase_diagram(pts, path=None)
+        fig = phase_figure(pts)
     except ImportError as e:
         print(f"taichi-dem: error: {e}", file=sys.stderr)
         return 2
-    ax.set_title("rods_periodic: phase diagram (thesis Fig 3.13)")
-    ax.set_xscale("log")
-    ax.set_yscale("log")
-    for lim, v in ((ax.set_xlim, pts["x"]), (ax.set_ylim, pts["y"])):   # the boundaries at 1 in view
-        v = np.asarray(v, float)[np.isfinite(v) & (np.asarray(v, float) > 0)]
-        lo, hi = (min(0.5, 0.5 * v.min()), max(2.0, 4.0 * v.max())) if len(v) else (0.1, 10.0)
-        lim(lo, hi)
-    ax.figure.tight_layout()
-    ax.figure.savefig(out_png, dpi=110)
+    fig.savefig(out_png, dpi=110)
     for r, x, y, reg in zip(rows, pts["x"], pts["y"], pts["regime"]):
         # recomputed from the configuration (D, L, rho) and the peak energy, not copied from the run
         r["ek_over_ur"], r["ek_over_uv"], r["regime"] = float(x), float(y), str(reg)
-    if not json_only:
-        for r in rows:
-            print(f"{r['label']:20s} L {r['L'] * 1e3:5.1f} mm  Gamma {r['gamma']:4.1f}  E/U_R {r['ek_over_ur']:8.3g}  "
-                  f"E/U_V {r['ek_over_uv']:8.3g}  angle {r['bottom_layers_mean_angle']:5.1f} deg  VOR {r['vor']:.2f}  "
-                  f"{r['regime']}")
-        print(f"wrote {out_png}")
-    print(json.dumps(dict(points=rows, plot=out_png)))
+    if json_only:
+        print(json.dumps(dict(points=rows, plot=out_png)))
+        return 0
+    for r in rows:
+        print(f"{r['label']:24s} L {r['L'] * 1e3:5.1f} mm  Gamma {r['gamma']:4.1f}  E/U_R {r['ek_over_ur']:8.3g}  "
+              f"E/U_V {r['ek_over_uv']:8.3g}  angle {r['bottom_layers_mean_angle']:5.1f} deg  VOR {r['vor']:.2f}  "
+              f"{r['regime']}")
+    print(f"wrote {out_png}")
     return 0
 
 
@@ -169,11 +192,12 @@ def doses(paths, out_png: str, json_only: bool = False) -> int:
     except ImportError:
         print("taichi-dem: error: --doses needs matplotlib: pip install 'taichi-dem[plot]'", file=sys.stderr)
         return 2
-    if not json_only:
-        for r in rows:
-            print(f"{r['label']:12s} {len(r['dose_mass'])} doses, g: " + " ".join(f"{1e3 * m:.2f}" for m in r["dose_mass"]))
-        print(f"wrote {out_png}")
-    print(json.dumps(dict(runs=rows, plot=out_png)))
+    if json_only:
+        print(json.dumps(dict(runs=rows, plot=out_png)))
+        return 0
+    for r in rows:
+        print(f"{r['label']:12s} {len(r['dose_mass'])} doses, g: " + " ".join(f"{1e3 * m:.2f}" for m in r["dose_mass"]))
+    print(f"wrote {out_png}")
     return 0
 
 
@@ -214,9 +238,37 @@ def ensemble(paths, window, json_only: bool = False) -> int:
         for k in names:
             s = stats[k]
             per_run = " ".join(f"{r['means'][k]:.4g}" for r in runs)
-            print(f"{k:28s} {s['mean']:.4g} +- {s['std']:.2g} (sem {s['sem']:.2g})   runs: {per_run}")
+            print(f"{k:28s} {s['mean']:.4g} +- {s['std']:.2g} (sem {s['sem']:.2g}) {unit_of(k)}   runs: {per_run}")
+        return 0
     print(json.dumps(dict(scene=first["scene"], window=[float(window[0]), float(window[1])], seeds=seeds,
                           runs=[dict(run=r["run"], seed=r["seed"], **{f"{k}_mean": r["means"][k] for k in names})
                                 for r in runs],
-                          ensemble=stats), default=lambda o: o.tolist() if isinstance(o, np.ndarray) else str(o)))
+                          ensemble=stats), default=_json_default))
     return 0
+
+
+def _phase_label(attrs: dict, res: dict, cfg: dict) -> str:
+    """A point's label: the preset (or "L 16 mm" for a custom rod), the peak acceleration and the
+    simulated time ("quick, 3 g, 0.25 s"; it read "quick 0s")."""
+    name = attrs.get("preset") or f"L {cfg['length'] * 1e3:.3g} mm"
+    return f"{name}, {cfg['peak_acceleration']:.3g} g, {res['sim_time']:.3g} s"
+
+
+def phase_figure(pts):
+    """The Fig 3.13 figure of :func:`analysis.energy.phase_diagram_points` ``pts``: log axes holding the
+    regime boundaries at 1, round tick labels only; returns the matplotlib Figure."""
+    import matplotlib
+    matplotlib.use("Agg")
+    from analysis.energy import plot_phase_diagram
+
+    ax = plot_phase_diagram(pts, path=None)
+    ax.set_title("rods_periodic: phase diagram (thesis Fig 3.13)")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    for lim, v in ((ax.set_xlim, pts["x"]), (ax.set_ylim, pts["y"])):   # the boundaries at 1 in view
+        v = np.asarray(v, float)[np.isfinite(v) & (np.asarray(v, float) > 0)]
+        lo, hi = (min(0.5, 0.5 * v.min()), max(2.0, 4.0 * v.max())) if len(v) else (0.1, 10.0)
+        lim(lo, hi)
+    tidy_log_axes(ax)
+    ax.figure.tight_layout()
+    return ax.figure

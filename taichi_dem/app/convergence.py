@@ -292,6 +292,16 @@ def format_table(report: dict) -> str:
 
 def plot(report: dict, path: str) -> str:
     """Log-log PNG of relative error against wall time, one panel per observable, a line per precision."""
+    import matplotlib.pyplot as plt
+
+    fig = figure(report)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def figure(report: dict):
+    """The Figure of :func:`plot`."""
     try:
         import matplotlib
         matplotlib.use("Agg")
@@ -299,6 +309,8 @@ def plot(report: dict, path: str) -> str:
     except ImportError as e:  # pragma: no cover - depends on the environment
         raise RuntimeError("the convergence plot needs matplotlib: pip install 'taichi-dem[plot]' "
                            f"(or pip install matplotlib); {e}") from None
+    from .plotting import tidy_log_axes
+
     obs = list(report["reference"]["values"])
     fig, axes = plt.subplots(1, len(obs), figsize=(4.2 * len(obs), 3.8), squeeze=False)
     for ax, o in zip(axes[0], obs):
@@ -315,6 +327,7 @@ def plot(report: dict, path: str) -> str:
                 ax.annotate(f"n={p[2]}", (p[0], p[1]), textcoords="offset points", xytext=(3, 3), fontsize=7)
         ax.set_xscale("log")
         ax.set_yscale("log")
+        tidy_log_axes(ax)
         ax.set_xlabel("wall time of the stepping (s)")
         ax.set_ylabel("relative error")
         ax.set_title(o, fontsize=9)
@@ -323,9 +336,7 @@ def plot(report: dict, path: str) -> str:
     fig.suptitle(f"{report['scene']} ({report['preset']}): error vs run time, reference n={report['reference']['n']} "
                  "f64", fontsize=10)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return fig
 
 
 def _json_clean(x):
