@@ -58,8 +58,22 @@ def cmd_show(args, scenes) -> int:
     return 0
 
 
+def fresh_default_out(scene: str, preset: str | None, overwrite: bool = False) -> str:
+    """The run file when no --out is given: runs/SCENE[-PRESET].h5, or with that taken (a finished or a
+    broken run) the first free runs/SCENE[-PRESET]-K.h5, K = 2, 3, ... (named in a note on stderr);
+    with --overwrite the first name, replaced."""
+    base = os.path.join("runs", f"{scene}{'-' + preset if preset else ''}")
+    path, k = base + ".h5", 1
+    while not overwrite and (os.path.exists(path) or os.path.exists(path + ".part")):
+        k += 1
+        path = f"{base}-{k}.h5"
+    if k > 1:
+        print(f"taichi-dem: note: {base}.h5 exists; writing {path} (--out names the file)", file=sys.stderr)
+    return path
+
+
 def cmd_run(args, scenes) -> int:
-    from .runner import run_scene
+    from .runner import RunComplete, run_scene
 
     overrides = parse_set(args.set)
     _check_backend(args)
@@ -73,18 +87,24 @@ def cmd_run(args, scenes) -> int:
             raise ParameterError(f"--resume {args.resume}: no such file")
     out = args.resume or args.out
     if out is None:
-        out = os.path.join("runs", f"{args.scene}{'-' + args.preset if args.preset else ''}.h5")
+        out = fresh_default_out(args.scene, args.preset, args.overwrite)
     for name in ("duration", "frames_every", "checkpoint_every", "render_every"):
         v = getattr(args, name)
         if v is not None and not (math.isfinite(v) and v > 0):
             raise ParameterError(f"--{name.replace('_', '-')} {v!r} must be a positive number of seconds")
     if args.image and os.path.exists(args.image) and not args.overwrite:
         raise ParameterError(f"{args.image} exists; pass --overwrite to replace it")
-    result = run_scene(args.scene, args.preset, overrides, duration=args.duration, out=out,
-                       frames_every=args.frames_every, arch=args.arch, precision=args.precision, seed=args.seed,
-                       progress=not args.quiet and not args.json, overwrite=args.overwrite, threads=args.threads,
-                       resume=args.resume, checkpoint_every=args.checkpoint_every,
-                       render_every=args.render_every, render_color=args.color, registry=scenes)
+    try:
+        result = run_scene(args.scene, args.preset, overrides, duration=args.duration, out=out,
+                           frames_every=args.frames_every, arch=args.arch, precision=args.precision,
+                           seed=args.seed, progress=not args.quiet and not args.json, overwrite=args.overwrite,
+                           threads=args.threads, resume=args.resume, checkpoint_every=args.checkpoint_every,
+                           render_every=args.render_every, render_color=args.color, registry=scenes)
+    except RunComplete as e:
+        print(f"taichi-dem: {e}", file=sys.stderr)
+        if args.json:
+            print(json.dumps(e.result, default=float))
+        return 0
     if result.get("interrupted"):
         if args.json:
             print(json.dumps(result, default=float))
@@ -199,17 +219,19 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a parameter (repeatable; of two --set for one KEY the last wins)")
     r.add_argument("--duration", type=float, default=None, help="simulated time in s (default: the scene's)")
-    r.add_argument("--out", default=None, help="HDF5 run file (default runs/SCENE-PRESET.h5)")
+    r.add_argument("--out", default=None, help="HDF5 run file (default runs/SCENE-PRESET.h5, or -2, -3, ... "
+                   "when taken; an existing --out is replaced only with --overwrite)")
     r.add_argument("--frames-every", type=float, default=None, help="seconds between frames")
     r.add_argument("--image", default=None, help="also render the last frame's side view to this PNG")
     r.add_argument("--render-every", type=float, default=None, metavar="S",
-                   help="write a side view every S simulated seconds to renders/SCENE/")
+                   help="write a side view every S simulated seconds to renders/RUN/ (RUN: the run file's name)")
     r.add_argument("--color", default="species", choices=("species", "tag", "speed"), help="colours of --image")
     r.add_argument("--arch", default="cpu", choices=("cpu", "cuda", "vulkan"))
     r.add_argument("--precision", default="f32", choices=("f32", "f64"))
     r.add_argument("--threads", type=int, default=None, help="CPU threads (default: all cores)")
     r.add_argument("--seed", type=int, default=0)
-    r.add_argument("--overwrite", action="store_true", help="replace an existing output file")
+    r.add_argument("--overwrite", action="store_true",
+                   help="replace an existing output file (and an earlier --render-every sequence)")
     r.add_argument("--json", action="store_true", help="print one JSON object as the last line")
     r.add_argument("--quiet", action="store_true", help="no progress line")
     b = sub.add_parser("bench", help="particle-steps/s on the shared 'bed' benchmark")

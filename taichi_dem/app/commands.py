@@ -25,10 +25,11 @@ from ..render.frames import CLI_COLOR_MODES
 
 
 def cli_render(argv=None) -> int:
-    """``taichi-dem render RUN.h5 [--frame K] [--view V] [--color C] [--width W] [--height H] --out F.png``.
+    """``taichi-dem render RUN.h5 [--frame K] [--view V] [--color C] [--width W] [--height H] --out F.png
+    [--overwrite]``.
 
-    Returns the exit code: 0 on success, 2 on a usage error, a missing file or a bad frame index
-    (one line on stderr).
+    Returns the exit code: 0 on success, 2 on a usage error, a missing file, a bad frame index or an
+    existing ``--out`` without ``--overwrite`` (one line on stderr).
     """
     p = argparse.ArgumentParser(prog="taichi-dem render",
                                 description="Render one frame of a run file as a PNG with scale metadata.")
@@ -40,12 +41,16 @@ def cli_render(argv=None) -> int:
     p.add_argument("--width", type=int, default=1280, help="image width in pixels")
     p.add_argument("--height", type=int, default=720, help="image height in pixels")
     p.add_argument("--out", required=True, help="output PNG (a .json sidecar is written beside it)")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing --out (as `run` does)")
     try:
         args = p.parse_args(argv)
     except SystemExit as e:
         return int(e.code or 0)
     if args.width < 1 or args.height < 1:
         print(f"taichi-dem render: error: image size {args.width}x{args.height} must be positive", file=sys.stderr)
+        return 2
+    if os.path.exists(args.out) and not args.overwrite:
+        print(f"taichi-dem render: error: {args.out} exists; pass --overwrite to replace it", file=sys.stderr)
         return 2
     try:
         image, meta = render_run(args.run, args.frame, args.view, args.color, args.out, args.width, args.height)

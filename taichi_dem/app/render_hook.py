@@ -21,17 +21,42 @@ chunk and JSON sidecar) and the simulated ``time``; the framing is fixed by the 
 from __future__ import annotations
 
 import os
+import re
 
 from ..engine.params import ParameterError
+from ..io import OutputExistsError
 from ..render.frames import ImageSequenceWriter
 from ..render.framing import offset_container
 
-__all__ = ["RenderEvery", "attach_render_every", "default_render_dir"]
+__all__ = ["RenderEvery", "attach_render_every", "default_render_dir", "prepare_render_dir"]
 
 
 def default_render_dir(scene_name: str, root: str = "renders") -> str:
-    """``renders/<scene>`` (relative to the working directory unless ``root`` is absolute)."""
+    """``renders/<name>`` (relative to the working directory unless ``root`` is absolute); ``run`` names
+    it after the run file (runs/rods_box-quick.h5 -> renders/rods_box-quick/)."""
     return os.path.join(root, scene_name)
+
+
+def _owned_frames(directory: str, prefix: str = "frame") -> list:
+    """The images of a sequence in ``directory``: ``PREFIX_NNNNN.png`` and their ``.png.json`` sidecars."""
+    if not os.path.isdir(directory):
+        return []
+    pat = re.compile(rf"{re.escape(prefix)}_\d{{5}}\.png(\.json)?$")
+    return sorted(os.path.join(directory, f) for f in os.listdir(directory) if pat.match(f))
+
+
+def prepare_render_dir(directory: str, overwrite: bool, prefix: str = "frame") -> int:
+    """Before a run writes an image sequence into ``directory``: an earlier sequence there is refused
+    (``OutputExistsError``, one line) unless ``overwrite``, which removes its images and sidecars (and
+    nothing else), so that no frame of a longer earlier run is left among the new ones. Returns the
+    number of files removed."""
+    old = _owned_frames(directory, prefix)
+    if old and not overwrite:
+        raise OutputExistsError(f"{directory}/ holds {sum(not f.endswith('.json') for f in old)} images of an "
+                                "earlier run; pass --overwrite to replace them")
+    for f in old:
+        os.remove(f)
+    return len(old)
 
 
 class RenderEvery:

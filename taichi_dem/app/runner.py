@@ -14,15 +14,25 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import time as _time
 
 import numpy as np
 
 from ..engine import Simulation, runtime
 from ..engine.params import ParameterError
-from ..io import RunWriter, get_json, latest_checkpoint, open_run, restore_checkpoint
+from ..io import OutputExistsError, RunWriter, get_json, latest_checkpoint, open_run, restore_checkpoint
 from .context import Progress, RunContext, RunInterrupted, StopSignals
 from .registry import as_registry
+
+
+class RunComplete(Exception):
+    """``resume`` of a run that reached its end, without ``duration``: nothing to do, nothing written."""
+
+    def __init__(self, path: str, time: float, result: dict):
+        super().__init__(f"{path} is already complete (t = {time:.6g} s, its end); nothing changed; "
+                         f"--duration S continues it for S more seconds")
+        self.path, self.time, self.result = path, time, result
 
 
 def _resume_setup(path: str, duration, checkpoint_every, scenes):
@@ -37,12 +47,15 @@ def _resume_setup(path: str, duration, checkpoint_every, scenes):
         if slot is None:
             raise ParameterError(f"--resume {path}: the file holds no complete checkpoint")
         extra = get_json(f["checkpoint"][slot], "extra")
+        stored = a.get("result")
     scene = scenes.get(a["scene"])
     if scene.drive is not None:
         raise ParameterError(f"--resume: scene {scene.name} runs its own loop (drive) and cannot be resumed; "
                              "run it again")
     values = scene.resolve(None, json.loads(a["config"]))
     t_c = float(info["time"])
+    if duration is None and stored and t_c >= float(extra["end_time"]) - 0.5 * float(a["dt"]):
+        raise RunComplete(path, t_c, json.loads(stored))
     end = float(extra["end_time"]) if duration is None else t_c + float(duration)
     if checkpoint_every is not None:
         extra["checkpoint_every"] = checkpoint_every
@@ -66,7 +79,10 @@ def run_scene(scene_name: str | None = None, preset: str | None = None, override
     arch and precision come from the file. A SIGINT/SIGTERM ends the run after the current step with
     a final frame and checkpoint; the result then has ``interrupted`` (the signal's name) and
     ``signal`` (its number). render_every: simulated seconds between side-view images written to
-    renders/<scene>/ (``render_view``, ``render_color``); their paths are in ``renders``. registry: the
+    renders/<run file's name>/ (renders/<scene>/ without ``out``; ``render_view``, ``render_color``), their
+    paths in ``renders``; an earlier sequence there is refused unless ``overwrite``, which removes it.
+    A ``resume`` of a run that reached its end, without ``duration``, raises :class:`RunComplete`
+    (holding the stored result) and changes nothing. registry: the
     scenes to look ``scene_name`` up in (a mapping name -> scene; default the installed ones)."""
     scenes = as_registry(registry)
     if checkpoint_every is not None and not (math.isfinite(checkpoint_every) and checkpoint_every > 0):
@@ -101,6 +117,15 @@ def run_scene(scene_name: str | None = None, preset: str | None = None, override
         series_every = max(min(frames_every, duration / 100.0 if duration > 0 else 1.0), model.dt)
     if checkpoint_every is None and resume is None:
         checkpoint_every = max(duration / 10.0, model.dt) if duration > 0 else None
+    render_dir = None
+    if render_every:
+        from .render_hook import default_render_dir, prepare_render_dir
+
+        render_dir = default_render_dir(os.path.splitext(os.path.basename(out))[0] if out else scene.name)
+        if resume is None:
+            if out and os.path.exists(out) and not overwrite:   # refused below as well: before any removal
+                raise OutputExistsError(f"{out} exists; pass --overwrite to replace it")
+            prepare_render_dir(render_dir, overwrite)
     runtime.init(arch=arch, precision=precision, threads=threads)
     writer = None
     if resume is None and out:
@@ -120,7 +145,7 @@ def run_scene(scene_name: str | None = None, preset: str | None = None, override
             if render_every:
                 from .render_hook import attach_render_every
 
-                hook = attach_render_every(ctx, render_every, view=render_view, color=render_color)
+                hook = attach_render_every(ctx, render_every, render_dir, view=render_view, color=render_color)
             if resume is not None:
                 with open_run(resume) as f:
                     restored = restore_checkpoint(sim, f["checkpoint"][slot])
