@@ -2,15 +2,20 @@
 
 Whole-run particle-steps per second = N (settle + shake) / wall time of the stepping (compile
 excluded, reported separately), plus the physics the peers agree on (kinetic energy at 0.1,
-0.2 and 0.4 s, settled bed top, packing fraction).
+0.2 and 0.4 s, settled bed top, packing fraction). A bench that ends while spheres are still in free
+fall (too few steps: they touch nothing, so each step is cheap) says so on stderr and in its JSON
+(``settled`` false, ``still_falling_fraction``, ``landing_time``).
 """
 from __future__ import annotations
 
 import json
+import math
 import sys
 import time
 
 import numpy as np
+
+from analysis.settling import free_fall_fraction, landing_time
 
 from ..engine import runtime
 from .registry import as_registry
@@ -64,6 +69,15 @@ def run_bench(settle: int = 20000, shake: int = 20000, arch: str = "cpu", precis
     for tp, e in probes.items():
         out[f"kinetic_energy_at_{tp:g}s"] = e
     out["kinetic_energy_final"] = sim.energies()["kinetic"]
+    # measured while the bed still fell? spheres that touched nothing yet cost no contact work
+    falling = free_fall_fraction(s["velocity"][:, 2], total * dt, g=9.81)
+    out.update(still_falling_fraction=falling, settled=falling <= 0.01,
+               landing_time=landing_time(float(model.particles.position[:, 2].max())))
+    if not out["settled"]:
+        print(f"taichi-dem: warning: bench ended at t = {total * dt:.3g} s with {100 * falling:.0f} % of the spheres "
+              f"still in free fall (they touched nothing yet): the rate is not the settled bed's; the top layer "
+              f"lands by {out['landing_time']:.2f} s: give --settle and --shake >= "
+              f"{math.ceil(out['landing_time'] / dt):.0f} steps together", file=sys.stderr)
     return out
 
 
