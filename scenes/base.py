@@ -20,6 +20,8 @@ class Scene:
     drive: Callable | None = None         # custom run loop drive(ctx) (e.g. impact); default generic
     schedule: Callable | None = None      # schedule(values) -> {frames_every, series_every}: defaults (s)
     done: Callable | None = None          # done(sim, values, history) -> bool: the run may end early
+    sample_times: Callable | None = None  # sample_times(values) -> times (s) the series are also recorded at,
+    #                                       exactly: an observable named for a time is taken at that time
     thesis: str = ""                  # thesis section
 
     def resolve(self, preset: str | None = None, overrides: dict | None = None) -> dict[str, Any]:

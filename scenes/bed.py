@@ -94,23 +94,39 @@ def series(sim, v: dict) -> dict:
 
 def observables(sim, v: dict, history: dict) -> dict:
     """Final kinetic energy (J); bed top (m) and packing fraction at the end of the pour (``settled_*``)
-    and at the end; kinetic energy at the peers' probe times 0.1, 0.2, 0.4 s where reached."""
+    and at the end; kinetic energy at the peers' probe times 0.1, 0.2, 0.4 s where reached. Each is the
+    series sample taken exactly at that time (:func:`sample_times`)."""
     s = sim.read()
     e = sim.energies()
     top, packing = _bulk(s, sim.model.particles, v["box"])
     out = dict(kinetic_energy=e["kinetic"] + e["rotational"], bed_top=top, packing_fraction=packing)
     ts = np.asarray(history.get("time", []))
     if len(ts):
-        k = int(np.argmin(np.abs(ts - v["settle_time"])))
+        k = _sample_at(ts, v["settle_time"])
         out["settled_bed_top"] = float(history["bed_top"][k])
         out["settled_packing_fraction"] = float(history["packing_fraction"][k])
-        for t_probe in (0.1, 0.2, 0.4):
-            if ts[-1] >= t_probe - 1e-9:
-                k = int(np.argmin(np.abs(ts - t_probe)))
+        for t_probe in PROBE_TIMES:
+            if ts[-1] >= t_probe - 0.5 * v["dt"]:
+                k = _sample_at(ts, t_probe)
                 out[f"kinetic_energy_at_{t_probe:g}s"] = float(history["kinetic_energy"][k])
     return out
 
 
+PROBE_TIMES = (0.1, 0.2, 0.4)   # s: the peers' kinetic-energy probes (../shared/peers)
+
+
+def sample_times(v: dict) -> list:
+    """The series are recorded exactly at the probe times and at the end of the pour, so that
+    ``kinetic_energy_at_0.1s`` is the state at 0.100 s (not the nearest regular sample, 0.099 s)."""
+    return [v["settle_time"], *PROBE_TIMES]
+
+
+def _sample_at(ts, t: float) -> int:
+    """Index of the sample taken at time t (s) (the nearest one, for a history recorded without
+    :func:`sample_times`)."""
+    return int(np.argmin(np.abs(np.asarray(ts) - t)))
+
+
 SCENE = Scene(name="bed", summary="shared peer benchmark: 11 232 polydisperse spheres poured, then the floor shaken",
               params=PARAMS, presets=PRESETS, build=build, duration=lambda v: v["settle_time"] + v["shake_time"],
-              observables=observables, series=series, thesis="../shared/peers")
+              observables=observables, series=series, sample_times=sample_times, thesis="../shared/peers")

@@ -65,6 +65,8 @@ class RunContext:
         self.next_checkpoint = checkpoint_every if checkpoint_every else math.inf
         self.left_time = np.full(sim.n, np.nan)
         self.left_position = np.full((sim.n, 3), np.nan)
+        times = scene.sample_times(values) if getattr(scene, "sample_times", None) is not None else ()
+        self.sample_times = sorted(float(t) for t in times)   # series also recorded exactly then (s)
         self.stop = None                 # a StopSignals: its signum is set by the signal handler
         self.done = False                # the scene's done() said the run has reached its end
 
@@ -205,8 +207,9 @@ class RunContext:
             self.next_series += self.series_every
 
     def advance_to(self, t_end: float):
-        """Step until t_end (s), writing frames and series on schedule; earlier when the scene's
-        ``done(sim, values, history)``, asked at every series sample, says so."""
+        """Step until t_end (s), writing frames and series on schedule, and the series also at each of
+        the scene's ``sample_times(values)`` exactly (an observable named for a time is taken then);
+        earlier when the scene's ``done(sim, values, history)``, asked at every series sample, says so."""
         sim = self.sim
         eps = 0.5 * sim.dt
         while sim.time < t_end - eps and not self.done:
@@ -214,7 +217,8 @@ class RunContext:
             if sim.time >= self.next_checkpoint - eps:
                 self.next_checkpoint += self.checkpoint_every
                 self.write_checkpoint()
-            target = min(t_end, self.next_frame, self.next_series, self.next_checkpoint)
+            target = min(t_end, self.next_frame, self.next_series, self.next_checkpoint,
+                         self.sample_times[0] if self.sample_times else math.inf)
             n = max(1, int(round((target - sim.time) / sim.dt)))
             sim.step(n)
             self.progress.update(sim.time, sim.step_count)
@@ -228,6 +232,11 @@ class RunContext:
         if self.sim.time >= self.next_series - eps:
             self.record_series()
             self.next_series += self.series_every
+        while self.sample_times and self.sim.time >= self.sample_times[0] - eps:
+            t = self.sample_times.pop(0)
+            recorded = self.history["time"] and abs(self.history["time"][-1] - self.sim.time) <= eps
+            if abs(self.sim.time - t) <= eps and not recorded:   # passed before a resume: not again
+                self.record_series()
 
 
 class StopSignals:
