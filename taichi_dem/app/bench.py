@@ -43,15 +43,14 @@ def run_bench(settle: int = 20000, shake: int = 20000, arch: str = "cpu", precis
     t1 = time.perf_counter()
     chunk = 1000
     last_print = t1
+    probe_steps = {int(round(tp / dt)): tp for tp in (0.1, 0.2, 0.4)}   # the peers' probes, taken exactly then
     while done < total:
-        n = min(chunk, total - done)
+        n = min([chunk, total - done] + [k - sim.step_count for k in probe_steps if k > sim.step_count])
         sim.step(n)
         done += n
-        t = sim.step_count * dt
-        for tp in (0.1, 0.2, 0.4):
-            if abs(t - tp) < 0.5 * chunk * dt and tp not in probes:
-                e = sim.energies()
-                probes[tp] = e["kinetic"] + e["rotational"]
+        if sim.step_count in probe_steps:
+            e = sim.energies()
+            probes[probe_steps[sim.step_count]] = e["kinetic"] + e["rotational"]
         if progress and time.perf_counter() - last_print > 5:
             last_print = time.perf_counter()
             w = last_print - t1
