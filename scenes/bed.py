@@ -7,6 +7,9 @@ lattice (12 x 12 x 78 = 11 232 points at multiples of 7.5 mm, jitter +- 0.4 mm) 
 (A = 3.18 mm). Linear spring-dashpot, t_c = 2e-4 s and e = 0.6 per pair from m_eff
 (the peers fix k_n = 2.07e4 N/m for the mean sphere; per-pair values differ by the
 +-22 % mass spread), k_t = 2/7 k_n, mu = 0.5 (particles and walls), dt = 1e-5 s.
+
+``kinetic_energy_at_0.1s`` (0.2, 0.4 s) and ``settled_*`` are the state at exactly that time: the run
+records a series sample there (:func:`sample_times`), no interpolation.
 """
 from __future__ import annotations
 
