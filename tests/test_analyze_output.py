@@ -99,3 +99,12 @@ def test_convergence_plot_ticks_do_not_overlap():
                reference=dict(n=80, values={"restitution": 0.6, "kinetic_energy": 1e-3}))
     fig = convergence_figure(rep)
     assert overlapping_tick_labels(fig) == []
+
+
+def test_phase_diagram_labels_name_preset_gamma_and_time():
+    """A quick run's point read "quick 0s" (0.25 s rounded to whole seconds, no acceleration)."""
+    from taichi_dem.app.analyze import _phase_label
+
+    cfg = {"peak_acceleration": 3.0, "length": 0.023}
+    assert _phase_label({"preset": "quick"}, {"sim_time": 0.25}, cfg) == "quick, 3 g, 0.25 s"
+    assert _phase_label({"preset": None}, {"sim_time": 1400.0}, dict(cfg, length=0.016)) == "L 16 mm, 3 g, 1400 s"

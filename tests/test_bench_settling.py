@@ -47,3 +47,16 @@ def test_the_fraction_falls_to_zero_when_the_quick_bed_has_landed(ti_f32):
     # at 20 ms the lowest layer (7.5 mm up, lands at 39 ms) still falls: all; half-way the top
     # layers; once the top layer could have reached the floor: none
     assert fractions[0] == 1.0 and 0.2 < fractions[1] < 0.9 and fractions[2] == 0.0
+
+
+def test_bench_chunks_end_exactly_at_the_probe_steps():
+    """The peers' probes at 0.1/0.2/0.4 s (steps 10 000, 20 000, 40 000 of 1e-5 s) are read where a chunk
+    ends: the chunks must end there, not at the nearest 1000-step boundary after the first launch."""
+    from taichi_dem.app.bench import chunks
+
+    stops = {10000, 20000, 40000}
+    for start in (1, 50, 64):
+        ns = list(chunks(start, 40000, stops))
+        ends = set(np.cumsum(ns) + start)
+        assert stops <= ends and max(ns) <= 1000 and sum(ns) == 40000 - start
+    assert list(chunks(5, 5, stops)) == [] and list(chunks(0, 2500, set(), 1000)) == [1000, 1000, 500]

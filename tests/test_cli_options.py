@@ -98,3 +98,18 @@ def test_analyze_of_a_file_that_is_not_a_run_names_that_file(tmp_path):
     line = one_error_line(cli("analyze", str(png)))
     assert str(png) in line and "not an HDF5 file" in line
     assert "/tmp/tmp" not in line.replace(str(tmp_path), "")
+
+
+def test_no_warning_the_package_causes_itself(tmp_path):
+    """The package sets TI_LOG_LEVEL on import; runtime.init overrode it ("Environment variable
+    TI_LOG_LEVEL=warn overridden by ti.init argument" on every command). Also: --json is stdout alone."""
+    import json
+
+    env = {k: v for k, v in os.environ.items() if k != "TI_LOG_LEVEL"}
+    p = subprocess.run([sys.executable, "-m", "taichi_dem", "run", "impact", "--out", str(tmp_path / "i.h5"),
+                        "--json"], capture_output=True, text=True, env=dict(env, TAICHI_DEM_THREADS="1"),
+                       timeout=300)
+    assert p.returncode == 0, p.stderr
+    assert "TI_LOG_LEVEL" not in p.stderr and "overridden" not in p.stderr, p.stderr
+    assert json.loads(p.stdout)["scene"] == "impact"         # "[Taichi] Starting on arch=x64" not on stdout
+    assert "[Taichi]" in p.stderr

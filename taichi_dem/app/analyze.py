@@ -251,7 +251,9 @@ def _phase_label(attrs: dict, res: dict, cfg: dict) -> str:
     """A point's label: the preset (or "L 16 mm" for a custom rod), the peak acceleration and the
     simulated time ("quick, 3 g, 0.25 s"; it read "quick 0s")."""
     name = attrs.get("preset") or f"L {cfg['length'] * 1e3:.3g} mm"
-    return f"{name}, {cfg['peak_acceleration']:.3g} g, {res['sim_time']:.3g} s"
+    t = res["sim_time"]
+    when = f"{t:.3g} s" if t < 100 else f"{t:.0f} s"
+    return f"{name}, {cfg['peak_acceleration']:.3g} g, {when}"
 
 
 def phase_figure(pts):

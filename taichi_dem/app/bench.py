@@ -21,6 +21,16 @@ from ..engine import runtime
 from .registry import as_registry
 
 
+def chunks(start: int, total: int, stops, chunk: int = 1000):
+    """Step counts from step ``start`` to ``total``: at most ``chunk`` each, and ending exactly at every
+    step in ``stops`` on the way (the probes are read there, not at the nearest chunk end)."""
+    done = start
+    while done < total:
+        n = min([chunk, total - done] + [k - done for k in stops if k > done])
+        yield n
+        done += n
+
+
 def run_bench(settle: int = 20000, shake: int = 20000, arch: str = "cpu", precision: str = "f32",
               threads: int | None = None, steps_per_launch: int | None = None, seed: int = 0,
               rod_feature: bool = False, progress: bool = True, registry=None) -> dict:
@@ -44,8 +54,7 @@ def run_bench(settle: int = 20000, shake: int = 20000, arch: str = "cpu", precis
     chunk = 1000
     last_print = t1
     probe_steps = {int(round(tp / dt)): tp for tp in (0.1, 0.2, 0.4)}   # the peers' probes, taken exactly then
-    while done < total:
-        n = min([chunk, total - done] + [k - sim.step_count for k in probe_steps if k > sim.step_count])
+    for n in chunks(done, total, probe_steps, chunk):
         sim.step(n)
         done += n
         if sim.step_count in probe_steps:
