@@ -11,12 +11,15 @@ width W and height H pixels carries a dict::
      "top_m": v0,                  # world coordinate (axes[1]) of the image's top edge
      "width": W, "height": H,
      "walls_px": [[u0, v0, u1, v1], ...],  # container lines drawn (pixel centres; optional)
-     "wall_thickness_px": t, "wall_bgr": [b, g, r], ...}
+     "wall_thickness_px": t, "wall_bgr": [b, g, r],
+     "annotations": {...}, "annotations_px": [[u0, v0, u1, v1], ...],  # time stamp, scale bar,
+                                   # colour bar drawn (optional; taichi_dem.render.annotate), boxes inclusive
+     ...}
 
 so that the centre of pixel column u (0 = left) and row v (0 = top) lies at
 ``h = h0 + (u + 0.5) s`` and ``z = v0 - (v + 0.5) s``. The dict is stored as a PNG
 ``tEXt`` chunk with keyword ``taichi-dem`` and in ``IMAGE.png.json``. The analyses paint the
-``walls_px`` lines over before they segment (:mod:`analysis.walls`).
+``walls_px`` lines and the ``annotations_px`` boxes over before they segment (:mod:`analysis.walls`).
 Pure Python: no Taichi, no OpenCV needed to read or write it.
 """
 from __future__ import annotations

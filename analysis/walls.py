@@ -16,7 +16,7 @@ import numpy as np
 
 LINE_BGR = (70, 70, 70)  # the renderer's default container line colour (taichi_dem.render.renderer)
 
-__all__ = ["wall_mask", "wall_mask_by_colour", "remove_walls", "crop", "parse_roi"]
+__all__ = ["wall_mask", "wall_mask_by_colour", "clear_annotations", "remove_walls", "crop", "parse_roi"]
 
 
 def _cv2():
@@ -52,12 +52,23 @@ def wall_mask_by_colour(image, colour=LINE_BGR, min_run: int = 25, tol: float = 
     return cv2.dilate(runs, np.ones((3, 3), np.uint8)).astype(bool)
 
 
+def clear_annotations(img, meta: dict | None):
+    """``img`` (in place) with the boxes of the renderer's annotations (``annotations_px``: time stamp,
+    scale bar, colour bar) painted in the background colour: no analysis takes them for material."""
+    bg = np.asarray((meta or {}).get("background_bgr", (255, 255, 255)), np.uint8)
+    h, w = img.shape[:2]
+    for u0, v0, u1, v1 in (meta or {}).get("annotations_px") or []:
+        img[max(0, int(v0)):min(h, int(v1) + 1), max(0, int(u0)):min(w, int(u1) + 1)] = bg
+    return img
+
+
 def remove_walls(image, meta: dict | None):
     """(image without the container's lines, their mask). The lines come from the metadata's
     ``walls_px``; an image of taichi-dem's renderer without them (``format`` set, no segments)
-    is searched for straight runs of its line colour. Other images come back unchanged."""
+    is searched for straight runs of its line colour. Other images come back unchanged. The
+    renderer's annotations (:func:`clear_annotations`) go first."""
     cv2 = _cv2()
-    img = np.ascontiguousarray(np.asarray(image)[:, :, :3]).astype(np.uint8)
+    img = clear_annotations(np.array(np.asarray(image)[:, :, :3], dtype=np.uint8), meta)
     if meta and meta.get("walls_px"):
         mask = wall_mask(meta, img.shape)
     elif meta and str(meta.get("format", "")).startswith("taichi-dem-image"):
@@ -100,4 +111,6 @@ def crop(image, meta: dict | None, roi):
         m["top_m"] = float(m.get("top_m", np.asarray(image).shape[0] * s)) - y0 * s
     if m.get("walls_px"):
         m["walls_px"] = [[a - x0, b - y0, c - x0, d - y0] for a, b, c, d in m["walls_px"]]
+    if m.get("annotations_px"):
+        m["annotations_px"] = [[a - x0, b - y0, c - x0, d - y0] for a, b, c, d in m["annotations_px"]]
     return out, m

@@ -232,7 +232,7 @@ def test_render_run_and_cli(ti_f32, tmp_path, capsys):
     assert cli_render([str(tmp_path / "missing.h5"), "--out", png]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "missing.h5" in err
-    assert cli_render([run, "--frame", "7", "--out", png]) == 2
+    assert cli_render([run, "--frame", "7", "--out", png, "--overwrite"]) == 2   # an existing --out: refused first
     assert "frame 7" in capsys.readouterr().err
 
 

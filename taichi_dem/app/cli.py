@@ -13,6 +13,7 @@ import sys
 
 from ..engine.params import ParameterError, describe, parse_set
 from .registry import as_registry
+from .picture_args import add_picture_args
 
 
 def _err(msg: str, code: int = 2) -> int:
@@ -114,7 +115,9 @@ def cmd_run(args, scenes) -> int:
     if args.image:
         from ..render import render_run
 
-        render_run(out, -1, "side", args.color, args.image)
+        from .picture_args import picture_kwargs
+
+        render_run(out, -1, "side", args.color, args.image, **picture_kwargs(args))
         result["image"] = args.image
     if args.json:
         print(json.dumps(result, default=float))
@@ -226,6 +229,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--render-every", type=float, default=None, metavar="S",
                    help="write a side view every S simulated seconds to renders/RUN/ (RUN: the run file's name)")
     r.add_argument("--color", default="species", choices=("species", "tag", "speed"), help="colours of --image")
+    add_picture_args(r, "--image")
     r.add_argument("--arch", default="cpu", choices=("cpu", "cuda", "vulkan"))
     r.add_argument("--precision", default="f32", choices=("f32", "f64"))
     r.add_argument("--threads", type=int, default=None, help="CPU threads (default: all cores)")

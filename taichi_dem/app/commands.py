@@ -22,11 +22,12 @@ from analysis.walls import crop, parse_roi
 
 from ..render import VIEWS, render_run, viewer
 from ..render.frames import CLI_COLOR_MODES
+from .picture_args import add_picture_args, picture_kwargs
 
 
 def cli_render(argv=None) -> int:
     """``taichi-dem render RUN.h5 [--frame K] [--view V] [--color C] [--width W] [--height H] --out F.png
-    [--overwrite]``.
+    [--overwrite] [--framing container|material] [--time-stamp] [--scale-bar] [--color-bar] [--annotate]``.
 
     Returns the exit code: 0 on success, 2 on a usage error, a missing file, a bad frame index or an
     existing ``--out`` without ``--overwrite`` (one line on stderr).
@@ -42,6 +43,7 @@ def cli_render(argv=None) -> int:
     p.add_argument("--height", type=int, default=720, help="image height in pixels")
     p.add_argument("--out", required=True, help="output PNG (a .json sidecar is written beside it)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing --out (as `run` does)")
+    add_picture_args(p)
     try:
         args = p.parse_args(argv)
     except SystemExit as e:
@@ -49,11 +51,15 @@ def cli_render(argv=None) -> int:
     if args.width < 1 or args.height < 1:
         print(f"taichi-dem render: error: image size {args.width}x{args.height} must be positive", file=sys.stderr)
         return 2
+    if not os.path.isfile(args.run):   # the input first: the more useful of two errors
+        print(f"taichi-dem render: error: no such run file: {args.run}", file=sys.stderr)
+        return 2
     if os.path.exists(args.out) and not args.overwrite:
         print(f"taichi-dem render: error: {args.out} exists; pass --overwrite to replace it", file=sys.stderr)
         return 2
     try:
-        image, meta = render_run(args.run, args.frame, args.view, args.color, args.out, args.width, args.height)
+        image, meta = render_run(args.run, args.frame, args.view, args.color, args.out, args.width, args.height,
+                                 **picture_kwargs(args))
     except (FileNotFoundError, IndexError, ValueError, KeyError, OSError) as e:
         msg = e.args[0] if isinstance(e, KeyError) and e.args else e
         print(f"taichi-dem render: error: {msg}", file=sys.stderr)

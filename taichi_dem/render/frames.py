@@ -16,11 +16,14 @@ import numpy as np
 from analysis.imagemeta import write_png
 
 from ..io import open_run
-from .colors import colors_for
+from . import annotate
+from .colors import colors_for, palette
 from .framing import VIEWS, offset_container, shaft_axes, world_bounds
 from .renderer import render_frame
 
 CLI_COLOR_MODES = ("species", "tag", "speed")
+FRAMINGS = ("container", "material")
+MATERIAL_MARGIN = 0.08   # framing on the material: its box widened by 8 % of its largest side
 
 
 def particle_colors(color, species, tag, velocity, n, speed_max=None):
@@ -86,25 +89,64 @@ def read_run_frame(h5_path: str, frame: int = -1) -> dict:
     return out
 
 
+def material_bounds(fr: dict, margin: float = MATERIAL_MARGIN):
+    """World box [xmin, xmax, ymin, ymax, zmin, zmax] of a frame's live particles (not its container),
+    widened by ``margin`` times its largest side: ``--framing material``."""
+    alive = np.asarray(fr["alive"], bool)
+    n = len(fr["radius"])
+    axes = shaft_axes(fr["orientation"], n)
+    return world_bounds(fr["position"][alive], axes[alive], fr["radius"][alive], fr["half_shaft"][alive],
+                        None, margin=margin)
+
+
+def _color_key(color: str, fr: dict, speed_max: float) -> dict:
+    """What the colour bar (speed) or the legend (species, tag) of a frame shows."""
+    if color == "speed":
+        return dict(vmin=0.0, vmax=speed_max, quantity="speed", unit="m/s")
+    labels = np.unique(np.asarray(fr[color])[np.asarray(fr["alive"], bool)])
+    return dict(labels=[int(x) for x in labels], colors=palette(labels, color), quantity=color)
+
+
 def render_run(h5_path: str, frame: int = -1, view: str = "side", color: str = "species",
                out_png: str | None = None, width: int = 1280, height: int = 720, bounds=None,
-               background_bgr=(255, 255, 255)):
+               background_bgr=(255, 255, 255), framing: str = "container", time_stamp: bool = False,
+               scale_bar: bool = False, color_bar: bool = False):
     """Render frame ``frame`` (negative counts from the end) of a run file; returns (image, meta).
 
-    color: ``species``, ``tag`` or ``speed``. Writes ``out_png`` (with its metadata chunk and
-    JSON sidecar, :func:`analysis.imagemeta.write_png`) when given. Raises as
-    :func:`read_run_frame`.
+    color: ``species``, ``tag`` or ``speed`` (viridis from 0 to the frame's fastest particle).
+    framing: ``container`` (the container and the particles, the default) or ``material`` (the live
+    particles only, :func:`material_bounds`); ``bounds`` given overrides both. time_stamp, scale_bar,
+    color_bar: annotations in strips the framing leaves free (:mod:`taichi_dem.render.annotate`; a
+    colour bar for speed, a legend of the colours for species and tag). Writes ``out_png`` (with its
+    metadata chunk and JSON sidecar, :func:`analysis.imagemeta.write_png`) when given. Raises as
+    :func:`read_run_frame`, and ``ValueError`` on an unknown colour mode or framing.
     """
     if color not in CLI_COLOR_MODES:
         raise ValueError(f"colour mode {color!r} is not one of {', '.join(CLI_COLOR_MODES)}")
+    if framing not in FRAMINGS:
+        raise ValueError(f"framing {framing!r} is not one of {', '.join(FRAMINGS)}")
     fr = read_run_frame(h5_path, frame)
     n = len(fr["radius"])
-    colors = particle_colors(color, fr["species"], fr["tag"], fr["velocity"], n)
+    speed_max = None
+    if color == "speed" and fr["velocity"] is not None and n:
+        speed_max = float(np.linalg.norm(np.asarray(fr["velocity"], float).reshape(n, 3), axis=1).max())
+    colors = particle_colors(color, fr["species"], fr["tag"], fr["velocity"], n, speed_max)
+    used = "bounds" if bounds is not None else framing
+    if bounds is None and framing == "material":
+        if np.any(fr["alive"]):
+            bounds = material_bounds(fr)
+        else:
+            used = "container"   # nothing left to frame on
+    reserved = annotate.reserve(width, height, time_stamp, scale_bar, color_bar)
     image, meta = render_frame(fr["position"], fr["orientation"], fr["radius"], fr["half_shaft"], colors,
                                view=view, width=width, height=height, bounds=bounds,
-                               container=fr["container"], alive=fr["alive"], background_bgr=background_bgr)
+                               container=fr["container"], alive=fr["alive"], background_bgr=background_bgr,
+                               reserve_px=reserved)
     meta.update(source=os.path.basename(h5_path), frame=fr["frame"], time=fr["time"], color=color,
-                scene=fr["scene"], preset=fr["preset"])
+                scene=fr["scene"], preset=fr["preset"], framing=used)
+    if time_stamp or scale_bar or color_bar:
+        annotate.annotate(image, meta, reserved, time=fr["time"] if time_stamp else None, scale_bar=scale_bar,
+                          color_bar=_color_key(color, fr, speed_max or 0.0) if color_bar else None)
     if out_png:
         d = os.path.dirname(os.path.abspath(out_png))
         os.makedirs(d, exist_ok=True)

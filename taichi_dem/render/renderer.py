@@ -188,7 +188,7 @@ class Renderer:
 
     def render(self, positions, orientations, radius, half_shaft=None, colors_bgr=None, view: str = "side",
                bounds=None, container: dict | None = None, alive=None, background_bgr=(255, 255, 255),
-               outline: bool = True, line_bgr=LINE_BGR):
+               outline: bool = True, line_bgr=LINE_BGR, reserve_px=(0, 0)):
         """Render one frame; returns (image (H, W, 3) uint8 BGR, meta dict).
 
         positions (N, 3) m; orientations (N, 4) quaternions (w, x, y, z), body z = shaft, or None;
@@ -196,7 +196,9 @@ class Renderer:
         (one colour for all); bounds [xmin, xmax, ymin, ymax, zmin, zmax] m to frame (default: the
         particles and the container, plus 5 %); container: see
         :func:`taichi_dem.render.framing.container_segments`; alive (N,) bool or None (all).
-        ``meta`` follows :mod:`analysis.imagemeta` (pass it to ``write_png``).
+        ``meta`` follows :mod:`analysis.imagemeta` (pass it to ``write_png``). reserve_px: (right,
+        bottom) pixels left out of the framing (for annotations, :mod:`taichi_dem.render.annotate`):
+        ``bounds`` is fitted into the rest, the image's upper left part.
         """
         if view not in VIEWS:
             raise ValueError(f"view {view!r} is not one of {', '.join(VIEWS)}")
@@ -209,7 +211,8 @@ class Renderer:
         rows = np.arange(n_all) if alive is None else np.flatnonzero(np.asarray(alive, dtype=bool))
         if bounds is None:
             bounds = world_bounds(positions[rows], axes[rows], radius[rows], half_shaft[rows], container)
-        meta = framing(view, bounds, self.width, self.height)
+        right, bottom = (int(x) for x in reserve_px)
+        meta = framing(view, bounds, max(1, self.width - right), max(1, self.height - bottom))
         s = meta["metres_per_pixel"]
         if colors_bgr is None:
             colors = np.broadcast_to(np.array(DEFAULT_PARTICLE_BGR, dtype=np.float32), (n_all, 3))
@@ -302,12 +305,13 @@ def get_renderer(width: int = 1280, height: int = 720) -> Renderer:
 
 def render_frame(positions, orientations, radius, half_shaft=None, colors_bgr=None, view: str = "side",
                  width: int = 1280, height: int = 720, bounds=None, container: dict | None = None,
-                 alive=None, background_bgr=(255, 255, 255), outline: bool = True):
+                 alive=None, background_bgr=(255, 255, 255), outline: bool = True, reserve_px=(0, 0)):
     """Render one frame with a shared :class:`Renderer`; returns (image (H, W, 3) uint8 BGR, meta).
 
     See :meth:`Renderer.render` for the arguments. Initialises Taichi (CPU, f32) if nothing has.
     """
     return get_renderer(width, height).render(positions, orientations, radius, half_shaft, colors_bgr,
                                               view=view, bounds=bounds, container=container, alive=alive,
-                                              background_bgr=background_bgr, outline=outline)
+                                              background_bgr=background_bgr, outline=outline,
+                                              reserve_px=reserve_px)
 
