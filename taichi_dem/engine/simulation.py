@@ -104,9 +104,12 @@ class Simulation(PairContactsMixin, NeighbourListsMixin, PersistentStepMixin, Co
         # assertion in LLVM 15's SLP vectorizer inside Taichi 1.7.4 (f64).
         self.own_sums = not self.has_rods
         # fused steps save launches but multiply the compile time (4 steps: 2-3x for spheres, ~10x for
-        # rods): only where launches are what costs, i.e. large sphere scenes
+        # rods; the canister's coil and mesh walls: the 4-step kernel took over 8 min to compile on
+        # lavapipe, the 1-step one under 2): only where launches are what costs, i.e. sphere scenes
+        # with plane and cylinder walls
+        heavy_walls = bool(model.coils) or bool(model.meshes)
         self.steps_per_launch = int(steps_per_launch if steps_per_launch else
-                                    (1 if self.serial or self.has_rods else 4))
+                                    (1 if self.serial or self.has_rods or heavy_walls else 4))
         # CPU: many steps per launch, workers separated by barriers (persistent.py); the launch path
         # above stays for GPUs and as the fallback
         self.persistent = persistent_wanted(on_cpu, persistent)
