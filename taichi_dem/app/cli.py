@@ -132,10 +132,39 @@ def cmd_run(args, scenes) -> int:
     return 0
 
 
+def _bench_sized(args, scenes) -> int:
+    from .bench_sized import check_n, describe, run_bench_sized
+
+    if args.n is not None and args.scene is not None:
+        raise ParameterError("bench: --n and --scene exclude each other")
+    if args.steps_per_launch is not None or args.rod_feature:
+        raise ParameterError("bench: --steps-per-launch and --rod-feature go with the peers' bed (plain bench)")
+    steps = 1000 if args.steps is None else args.steps
+    if steps < 1 or args.warmup < 0:
+        raise ParameterError(f"bench: --steps must be >= 1 and --warmup >= 0, got {steps} and {args.warmup}")
+    if args.n is not None:
+        try:
+            check_n(args.n)
+        except ValueError as e:
+            raise ParameterError(f"bench: {e}") from None
+    else:
+        sc = scenes.get(args.scene)                 # unknown names: ParameterError with the known ones
+        sc.resolve(args.preset or ("quick" if "quick" in sc.presets else None), {})
+    r = run_bench_sized(n=args.n, scene_name=args.scene, preset=args.preset, steps=steps, warmup=args.warmup,
+                        arch=args.arch, precision=args.precision, threads=args.threads, progress=not args.json,
+                        registry=scenes)
+    print(json.dumps(r) if args.json else describe(r))
+    return 0
+
+
 def cmd_bench(args, scenes) -> int:
     from .bench import run_bench
 
     _check_backend(args)
+    if args.n is not None or args.scene is not None:
+        return _bench_sized(args, scenes)
+    if args.preset is not None or args.steps is not None:
+        raise ParameterError("bench: --preset and --steps go with --n N or --scene S (plain bench is the peers' bed)")
     r = run_bench(settle=args.settle, shake=args.shake, arch=args.arch, precision=args.precision,
                   threads=args.threads, steps_per_launch=args.steps_per_launch, rod_feature=args.rod_feature,
                   progress=not args.json, registry=scenes)
@@ -246,6 +275,12 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--threads", type=int, default=None)
     b.add_argument("--steps-per-launch", type=int, default=None, help="use the launch path (GPU style: two parallel loops a step) with this many steps fused per kernel call, instead of the CPU persistent kernel")
     b.add_argument("--rod-feature", action="store_true", help="compile the rod code paths although unused")
+    b.add_argument("--n", type=int, default=None,
+                   help="a dense cube of about N spheres (the bed's) for --steps steps, instead of the peers' bed")
+    b.add_argument("--scene", default=None, help="a scene's preset (--preset, default quick) for --steps steps")
+    b.add_argument("--preset", default=None, help="with --scene")
+    b.add_argument("--steps", type=int, default=None, help="timed steps with --n or --scene (default 1000)")
+    b.add_argument("--warmup", type=int, default=1000, help="untimed steps before them (after the compile)")
     b.add_argument("--json", action="store_true")
     i = sub.add_parser("ibbm", help="inelastic bouncing ball model (thesis Fig 3.9)")
     i.add_argument("--gamma", type=float, required=True, help="peak acceleration Gamma in g")

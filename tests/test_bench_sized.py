@@ -1,0 +1,45 @@
+"""`bench --n N`: a packed bed of N spheres, in contact from the first steps (a falling lattice touches
+nothing and costs a fraction of a packed bed's step: its rate would be no benchmark)."""
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from taichi_dem.app.bench_sized import JITTER, SPACING
+
+
+def test_the_lattice_is_packed_without_overlaps():
+    from taichi_dem.app.bench_sized import bed_values
+    from taichi_dem.app.registry import as_registry
+    v = bed_values(as_registry(None).get("bed"), 300)
+    assert v["n_x"] == 7 and v["spread"] == 0.0
+    assert v["diameter"] + 2 * np.sqrt(3) * JITTER < SPACING < v["diameter"] * 1.001
+
+
+def test_the_bench_bed_is_packed_after_its_warmup(ti_f32):
+    from taichi_dem.app.bench_sized import run_bench_sized
+    r = run_bench_sized(n=216, steps=50, warmup=1000, progress=False)
+    assert r["n_particles"] == 216 and r["finite"]
+    # each sphere rests on the one below (a lattice wider apart, still falling after 10.5 ms, would
+    # touch nothing: no contacts, and move at g t = 0.1 m/s): 2 contacts in a column of 6, less the
+    # floor's, 5/3 in all
+    assert r["mean_contacts"] > 1.2
+    assert r["rms_speed"] < 0.1 * 9.81 * r["sim_time"]
+    assert r["particle_steps_per_s"] > 0
+
+
+@pytest.mark.parametrize("args,message", [
+    (["--n", "3"], "--n must be >= 8"),
+    (["--n", "100", "--scene", "bed"], "exclude each other"),
+    (["--steps", "10"], "go with --n N or --scene S"),
+])
+def test_bench_refuses_in_one_line(args, message):
+    env = dict(os.environ, TAICHI_DEM_THREADS="1")
+    p = subprocess.run([sys.executable, "-m", "taichi_dem", "bench"] + args, capture_output=True, text=True,
+                       env=env, timeout=120)
+    assert p.returncode == 2
+    lines = [l for l in p.stderr.splitlines() if l.strip()]
+    assert len(lines) == 1 and message in lines[0]
