@@ -149,6 +149,39 @@ def cmd_analyze(args, scenes=None) -> int:
     return analyze_run(args.run[0], json_only=args.json, plots=not args.no_plots, window=args.window)
 
 
+def cmd_export(args, scenes=None) -> int:
+    import h5py
+
+    from ..io import open_run
+    from ..io.xdmf import write_xdmf
+
+    if not args.xdmf:
+        raise ParameterError("export: say what to write (--xdmf)")
+    if not os.path.isfile(args.run):
+        raise ParameterError(f"{args.run}: no such run file")
+    if not h5py.is_hdf5(args.run):
+        raise ParameterError(f"{args.run}: not an HDF5 file")
+    try:
+        f = open_run(args.run)
+    except OSError as e:
+        raise ParameterError(f"{args.run}: cannot open as a run file ({e})") from None
+    with f:
+        if "frames" not in f or "particles" not in f:
+            raise ParameterError(f"{args.run}: not a taichi-dem run file (no /frames, /particles)")
+        outline = None
+        if "walls" not in f:           # a file from before /walls: the renderer's outline of the container
+            from ..render.framing import container_segments
+
+            c = f.attrs.get("container")
+            outline = container_segments(json.loads(c) if c else None)
+        path, n = write_xdmf(f, args.run, args.out, outline=outline)
+    if args.json:
+        print(json.dumps(dict(xdmf=path, frames=n, run=args.run)))
+    else:
+        print(f"wrote {path}: {n} frames of {args.run} (open it in ParaView with the XDMF Reader)")
+    return 0
+
+
 def _delegate(module: str, func: str):
     def run(argv) -> int:
         import importlib
@@ -222,6 +255,11 @@ def build_parser() -> argparse.ArgumentParser:
                    "in one plot (thesis Fig 5.11)")
     a.add_argument("--json", action="store_true")
     a.add_argument("--no-plots", action="store_true")
+    e = sub.add_parser("export", help="files other tools read: the XDMF sidecar of a run file (ParaView, VisIt)")
+    e.add_argument("run", help="HDF5 run file")
+    e.add_argument("--xdmf", action="store_true", help="write RUN.xdmf beside RUN.h5, pointing into its datasets")
+    e.add_argument("--out", default=None, help="the sidecar's path (default: RUN.xdmf beside the run file)")
+    e.add_argument("--json", action="store_true")
     for name, (_, _, help_) in DELEGATED.items():
         sub.add_parser(name, help=help_, add_help=False)
     return p
@@ -243,7 +281,7 @@ def main(argv=None, registry=None) -> int:
         p.print_help()
         return 0
     handler = {"list": cmd_list, "show": cmd_show, "run": cmd_run, "bench": cmd_bench, "ibbm": cmd_ibbm,
-               "analyze": cmd_analyze}[args.command]
+               "analyze": cmd_analyze, "export": cmd_export}[args.command]
     try:
         scenes = None
         if args.command in ("list", "show", "run", "bench"):

@@ -21,6 +21,7 @@ import numpy as np
 from ..engine import Simulation, runtime
 from ..engine.params import ParameterError
 from ..io import RunWriter, get_json, latest_checkpoint, open_run, restore_checkpoint
+from ..io.walls import wall_geometry
 from .context import Progress, RunContext, RunInterrupted, StopSignals
 from .registry import as_registry
 
@@ -105,7 +106,7 @@ def run_scene(scene_name: str | None = None, preset: str | None = None, override
     writer = None
     if resume is None and out:
         writer = RunWriter(out, scene=scene.name, preset=preset, config=values, particles=model.particles,
-                           overwrite=overwrite, precision=precision,
+                           overwrite=overwrite, precision=precision, walls=wall_geometry(model),
                            meta=dict(seed=seed, arch=arch, precision=precision, dt=model.dt,
                                      n_particles=model.particles.n, container=model.container or {}))
     t0 = _time.perf_counter()

@@ -9,6 +9,8 @@ Layout::
     /frames/          time (F,), position (F,N,3), orientation (F,N,4; w,x,y,z), velocity (F,N,3),
                       angular_velocity (F,N,3), alive (F,N), container_offset (F,3)
     /series/          time (T,), <observable> (T,)
+    /walls/           points (P,3), triangles (T,3), triangle_wall (T,), lines (L,2), line_wall (L,); attr names:
+                      the walls at rest as a mesh (taichi_dem.io.walls), for other tools; optional
     /checkpoint/      0/, 1/: two complete states for resume (taichi_dem.io.checkpoint), written in turn;
                       current: JSON {slot, step_count, time} of the newer one
 
@@ -20,6 +22,9 @@ after every frame. A ``kill -9`` at any moment leaves a file holding every frame
 in its superblock: :func:`open_run` opens it anyway (SWMR read, else a copy with the mark cleared)
 and :func:`repair` clears the mark in place (``run --resume`` does). A checkpoint slot is marked
 incomplete before it is rewritten, so one of the two is always whole.
+
+Beside the file, ``RUN.xdmf`` (:mod:`.xdmf`) lets ParaView and VisIt read it: written with the first
+frame, extended after each frame's flush, rewritten whole at close.
 """
 from __future__ import annotations
 
@@ -32,8 +37,12 @@ import numpy as np
 
 from .. import __version__
 from .checkpoint import checkpoint_info, json_default, put_json, save_checkpoint
+from .xdmf import XdmfAppender, write_xdmf
 
 FORMAT = "taichi-dem/1"   # the run-file contract of SPEC §5; bump on an incompatible change
+# HDF5 1.10 file format (the least SWMR needs), not the library's latest: h5py's HDF5 2.0 writes by
+# default objects that HDF5 1.x (ParaView, VisIt, VTK, Debian's h5dump) cannot read
+LIBVER = ("v110", "v110")
 FRAME_FIELDS = {"position": 3, "orientation": 4, "velocity": 3, "angular_velocity": 3}
 
 
@@ -43,13 +52,14 @@ class OutputExistsError(FileExistsError):
 
 class RunWriter:
     def __init__(self, path: str, *, scene: str, preset: str | None, config: dict, particles, meta: dict | None = None,
-                 overwrite: bool = False, precision: str = "f32"):
+                 overwrite: bool = False, precision: str = "f32", walls: dict | None = None, xdmf: bool = True):
         if os.path.exists(path) and not overwrite:
             raise OutputExistsError(f"{path} exists; pass --overwrite to replace it")
         d = os.path.dirname(os.path.abspath(path))
         os.makedirs(d, exist_ok=True)
         self.path = path
-        self.f = h5py.File(path + ".part", "w", libver="latest")   # renamed by begin_swmr (or close)
+        self.xdmf, self.want_xdmf = None, xdmf
+        self.f = h5py.File(path + ".part", "w", libver=LIBVER)   # renamed by begin_swmr (or close)
         self.n = particles.n
         self.float = np.float64 if precision == "f64" else np.float32
         a = self.f.attrs
@@ -68,6 +78,8 @@ class RunWriter:
         g["tag"] = particles.tag.astype(np.int32)
         g.create_dataset("left_time", data=np.full(self.n, np.nan), chunks=True)
         g.create_dataset("left_position", data=np.full((self.n, 3), np.nan), chunks=True)
+        if walls is not None:
+            write_walls(self.f, walls)
         fr = self.f.create_group("frames")
         n = self.n
         fr.create_dataset("time", shape=(0,), maxshape=(None,), dtype=np.float64, chunks=(256,))
@@ -86,11 +98,12 @@ class RunWriter:
         are dropped (the resumed run writes them again). A file left by a crash is repaired first."""
         self = cls.__new__(cls)
         self.path = path
+        self.xdmf, self.want_xdmf = None, True
         try:
-            self.f = h5py.File(path, "a", libver="latest")
+            self.f = h5py.File(path, "a", libver=LIBVER)
         except OSError:
             repair(path)
-            self.f = h5py.File(path, "a", libver="latest")
+            self.f = h5py.File(path, "a", libver=LIBVER)
         self.n = int(self.f["particles/mass"].shape[0])
         self.float = self.f["frames/position"].dtype.type
         eps = 1e-9 * max(1.0, abs(after_time))
@@ -131,7 +144,7 @@ class RunWriter:
         """From now on no object is created; every flush leaves a consistent file (see module doc)."""
         self._close_and_place()
         fapl = h5py.h5p.create(h5py.h5p.FILE_ACCESS)
-        fapl.set_libver_bounds(h5py.h5f.LIBVER_LATEST, h5py.h5f.LIBVER_LATEST)
+        fapl.set_libver_bounds(h5py.h5f.LIBVER_V110, h5py.h5f.LIBVER_V110)
         self.f = h5py.File(h5py.h5f.open(os.fsencode(self.path), h5py.h5f.ACC_RDWR | h5py.h5f.ACC_SWMR_WRITE,
                                          fapl=fapl))
 
@@ -165,6 +178,11 @@ class RunWriter:
         fr["time"].resize(k + 1, axis=0)   # time last: a frame counts once its time is there
         fr["time"][k] = state["time"]
         self.f.flush()
+        if self.want_xdmf:       # after the flush: the sidecar never lists a frame the file lacks
+            if self.xdmf is None:
+                self.xdmf = XdmfAppender(self.f, self.path)
+            else:
+                self.xdmf.append(k, float(state["time"]))
 
     def write_series(self, time: float, values: dict):
         s = self.f["series"]
@@ -186,14 +204,27 @@ class RunWriter:
     def set_attrs(self, **kw):
         if self.f.swmr_mode:   # attributes cannot change in SWMR mode: reopen normally
             self.f.close()
-            self.f = h5py.File(self.path, "a", libver="latest")
+            self.f = h5py.File(self.path, "a", libver=LIBVER)
         for k, v in kw.items():
             self.f.attrs[k] = json.dumps(v, default=json_default) if isinstance(v, (dict, list)) else v
         self.f.flush()
 
     def close(self):
+        if self.xdmf is not None:
+            self.xdmf.close()
+            self.xdmf = None
         if self.f:
+            if self.want_xdmf:
+                write_xdmf(self.f, self.path)     # the whole sidecar, every frame with the final sizes
             self._close_and_place()
+
+
+def write_walls(f, walls: dict):
+    """The walls' mesh (:func:`taichi_dem.io.walls.wall_geometry`) as ``/walls`` of an open run file."""
+    g = f.create_group("walls")
+    for k in ("points", "triangles", "triangle_wall", "lines", "line_wall"):
+        g[k] = walls[k]
+    g.attrs["names"] = json.dumps(list(walls["names"]))
 
 
 def open_run(path: str) -> h5py.File:
