@@ -182,6 +182,62 @@ def cmd_export(args, scenes=None) -> int:
     return 0
 
 
+def cmd_repair(args, scenes=None) -> int:
+    import h5py
+
+    from ..io import repair
+    from ..io.xdmf import write_xdmf
+
+    if not os.path.isfile(args.run):
+        raise ParameterError(f"{args.run}: no such run file")
+    if not h5py.is_hdf5(args.run):
+        raise ParameterError(f"{args.run}: not an HDF5 file")
+    try:
+        r = repair(args.run)
+        with h5py.File(args.run, "r") as f:
+            if "frames" not in f or "particles" not in f:
+                raise ParameterError(f"{args.run}: not a taichi-dem run file (no /frames, /particles)")
+            r["xdmf"] = write_xdmf(f, args.run)[0]
+    except OSError as e:
+        raise ParameterError(f"{args.run}: cannot repair ({str(e).splitlines()[0]})") from None
+    r["run"] = args.run
+    if args.json:
+        print(json.dumps(r))
+        return 0
+    kept = f"kept {r['frames']} frames"
+    if r["time"]:
+        kept += f" (t = {r['time'][0]:.6g} to {r['time'][1]:.6g} s)"
+    if r["dropped_frames"]:
+        kept += f", dropped {r['dropped_frames']} unfinished"
+    ck = r["checkpoint"]
+    series = f"{r['series_rows']} series rows"
+    if r["dropped_series_rows"]:
+        series += f" (dropped {r['dropped_series_rows']} unfinished)"
+    mark = "cleared the open-for-write mark" if r["cleared"] else "was not marked open for writing"
+    ckpt = f"t = {ck['time']:.6g} s" if ck else "none"
+    print(f"{args.run}: {mark}; {kept}; {series}; newest checkpoint {ckpt}; wrote {r['xdmf']}")
+    return 0
+
+
+def _one_line_warnings():
+    """A run file marked open for writing is reported in one line, ``taichi-dem: note: ...``."""
+    import warnings
+
+    from ..io import OpenForWriteWarning
+
+    shown = warnings.showwarning
+    if getattr(shown, "one_line", False):
+        return
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        if issubclass(category, OpenForWriteWarning):
+            print(f"taichi-dem: note: {message}", file=sys.stderr)
+        else:
+            shown(message, category, filename, lineno, file, line)
+    show.one_line = True
+    warnings.showwarning = show
+
+
 def _delegate(module: str, func: str):
     def run(argv) -> int:
         import importlib
@@ -255,6 +311,10 @@ def build_parser() -> argparse.ArgumentParser:
                    "in one plot (thesis Fig 5.11)")
     a.add_argument("--json", action="store_true")
     a.add_argument("--no-plots", action="store_true")
+    rp = sub.add_parser("repair", help="make a run file left by a killed run open in every tool (h5py, h5dump, "
+                        "ParaView): clear its open-for-write mark, drop unfinished frames")
+    rp.add_argument("run", help="HDF5 run file (of a run no longer running)")
+    rp.add_argument("--json", action="store_true")
     e = sub.add_parser("export", help="files other tools read: the XDMF sidecar of a run file (ParaView, VisIt)")
     e.add_argument("run", help="HDF5 run file")
     e.add_argument("--xdmf", action="store_true", help="write RUN.xdmf beside RUN.h5, pointing into its datasets")
@@ -269,6 +329,7 @@ def main(argv=None, registry=None) -> int:
     """Run the command line ``argv`` (default ``sys.argv[1:]``); returns the exit code. ``registry``: the
     scenes to offer (a mapping name -> scene, default the installed ones, :mod:`.registry`)."""
     argv = sys.argv[1:] if argv is None else list(argv)
+    _one_line_warnings()
     if argv and argv[0] in DELEGATED:
         mod, func, _ = DELEGATED[argv[0]]
         return _delegate(mod, func)(argv[1:])
@@ -281,7 +342,8 @@ def main(argv=None, registry=None) -> int:
         p.print_help()
         return 0
     handler = {"list": cmd_list, "show": cmd_show, "run": cmd_run, "bench": cmd_bench, "ibbm": cmd_ibbm,
-               "analyze": cmd_analyze, "export": cmd_export}[args.command]
+               "analyze": cmd_analyze, "export": cmd_export,
+               "repair": cmd_repair}[args.command]
     try:
         scenes = None
         if args.command in ("list", "show", "run", "bench"):

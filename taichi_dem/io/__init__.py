@@ -9,9 +9,11 @@ from .checkpoint import checkpoint_info, get_json, put_json, restore_checkpoint,
 from .runfile import (
                       FORMAT,
                       FRAME_FIELDS,
+                      OpenForWriteWarning,
                       OutputExistsError,
                       RunWriter,
                       clear_open_mark,
+                      is_marked_open,
                       latest_checkpoint,
                       open_run,
                       read_run,
@@ -19,5 +21,5 @@ from .runfile import (
 )
 
 __all__ = ["checkpoint_info", "get_json", "put_json", "restore_checkpoint", "save_checkpoint", "FORMAT",
-           "FRAME_FIELDS", "OutputExistsError", "RunWriter", "clear_open_mark", "latest_checkpoint", "open_run",
-           "read_run", "repair"]
+           "FRAME_FIELDS", "OpenForWriteWarning", "OutputExistsError", "RunWriter", "clear_open_mark",
+           "is_marked_open", "latest_checkpoint", "open_run", "read_run", "repair"]

@@ -31,6 +31,7 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import warnings
 
 import h5py
 import numpy as np
@@ -227,13 +228,21 @@ def write_walls(f, walls: dict):
     g.attrs["names"] = json.dumps(list(walls["names"]))
 
 
+class OpenForWriteWarning(UserWarning):
+    """A run file opened although marked "open for writing" (a run still writing it, or killed)."""
+
+
 def open_run(path: str) -> h5py.File:
     """Open a run file read-only, also one left "open for writing" by a killed run: by SWMR read,
-    else through a private copy with that mark cleared (the file itself is not touched)."""
+    else through a private copy with that mark cleared (the file itself is not touched); such a file
+    is reported by an :class:`OpenForWriteWarning`."""
     try:
         return h5py.File(path, "r")
     except OSError:
-        pass
+        if not is_marked_open(path):
+            raise
+    warnings.warn(f"{path} is marked open for writing (by a run still writing it, or one killed): other tools refuse "
+                  f"it; after the run, 'taichi-dem repair {path}' clears the mark", OpenForWriteWarning, stacklevel=2)
     try:
         return h5py.File(path, "r", swmr=True)
     except OSError:
@@ -250,18 +259,60 @@ def open_run(path: str) -> h5py.File:
         os.unlink(tmp)
 
 
-def repair(path: str):
-    """Clear the "open for writing" mark a killed run leaves in the superblock (as ``h5clear -s``),
-    on a copy that then replaces the file, and check that the result opens."""
+def is_marked_open(path: str) -> bool:
+    """Whether the file's superblock (version 2/3) says "open for writing" (h5clear's status flags)."""
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(12)
+    except OSError:
+        return False
+    return head[:8] == b"\x89HDF\r\n\x1a\n" and len(head) == 12 and head[8] in (2, 3) and head[11] != 0
+
+
+def repair(path: str) -> dict:
+    """Make a run file left by a killed run whole for every reader, on a copy that then replaces it:
+    clear the "open for writing" mark (as ``h5clear -s``: h5py has no call for it, the superblock is
+    rewritten with its checksum), drop a frame or series row whose time was never written (the
+    time is written last) and frames after the first whose time is not finite and increasing, check
+    that the result opens plainly. Returns what it did and kept: cleared, frames, dropped_frames,
+    time (first, last), series_rows, dropped_series_rows, checkpoint ({step_count, time} or None).
+    Only for a file no run is writing any more."""
     tmp = path + ".repair.tmp"
     shutil.copyfile(path, tmp)
     try:
-        clear_open_mark(tmp)
+        cleared = is_marked_open(tmp)
+        if cleared:
+            clear_open_mark(tmp)
+        with h5py.File(tmp, "a", libver=LIBVER) as f:
+            out = dict(cleared=cleared, **_trim(f))
+            out["checkpoint"] = latest_checkpoint(f)[1]
         h5py.File(tmp, "r").close()
     except BaseException:
         os.unlink(tmp)
         raise
     os.replace(tmp, path)
+    return out
+
+
+def _trim(f) -> dict:
+    """Cut /frames and /series to the rows whose time is there and in order (see :func:`repair`)."""
+    out = {}
+    for gname, key in (("frames", "frames"), ("series", "series_rows")):
+        g = f.get(gname)
+        if g is None or "time" not in g:
+            out[key], out["dropped_" + key] = 0, 0
+            continue
+        t = g["time"][()]
+        ok = np.isfinite(t) & np.concatenate([[True], np.diff(t) > 0])
+        keep = int(np.argmin(ok)) if not ok.all() else len(t)
+        longest = max([ds.shape[0] for ds in g.values()] + [0])
+        for ds in g.values():
+            if ds.shape[0] > keep:
+                ds.resize(keep, axis=0)
+        out[key], out["dropped_" + key] = keep, longest - keep
+        if gname == "frames":
+            out["time"] = [float(t[0]), float(t[keep - 1])] if keep else None
+    return out
 
 
 def clear_open_mark(path: str):
