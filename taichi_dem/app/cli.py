@@ -27,7 +27,32 @@ def cmd_list(args, scenes) -> int:
     return 0
 
 
+def show_run_config(args) -> int:
+    from ..io import open_run
+    from .runconfig import dump_config, run_config_of
+
+    if not args.config:
+        raise ParameterError(f"show {args.scene}: a run file; add --config to print the TOML that reruns it")
+    try:
+        with open_run(args.scene) as f:
+            attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
+    except OSError as e:
+        raise ParameterError(f"{args.scene}: cannot open as a run file ({str(e).splitlines()[0]})") from None
+    if "scene" not in attrs:
+        raise ParameterError(f"{args.scene}: not a taichi-dem run file (no scene attribute)")
+    cfg = run_config_of(attrs)
+    if args.json:
+        print(json.dumps(cfg))
+    else:
+        print(dump_config(cfg, f"{args.scene}: rerun with  taichi-dem run --config THIS.toml --out NEW.h5"), end="")
+    return 0
+
+
 def cmd_show(args, scenes) -> int:
+    if os.path.isfile(args.scene) or args.scene.endswith((".h5", ".hdf5")):
+        return show_run_config(args)
+    if args.config:
+        raise ParameterError("--config prints the definition of a run: give a run file (show RUN.h5 --config)")
     sc = scenes.get(args.scene)
     rows = describe(sc.params)
     if args.json:
@@ -49,6 +74,12 @@ def cmd_show(args, scenes) -> int:
 def cmd_run(args, scenes) -> int:
     from .runner import run_scene
 
+    if args.config is not None:
+        from .runconfig import apply_config, load_config
+
+        if args.resume is not None:
+            raise ParameterError("--resume takes the run's definition from the run file; give no --config")
+        apply_config(args, load_config(args.config), vars(build_parser().parse_args(["run"])))
     overrides = parse_set(args.set)
     if args.resume is None and args.scene is None:
         raise ParameterError("run: give a SCENE, or --resume RUN.h5")
@@ -260,11 +291,17 @@ def build_parser() -> argparse.ArgumentParser:
                                 "(after Ramaioli 2008). Run 'taichi-dem COMMAND -h' for a command's options.")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
     sub.add_parser("list", help="list the scenes")
-    s = sub.add_parser("show", help="every parameter of a scene with unit, default and range")
-    s.add_argument("scene")
+    s = sub.add_parser("show", help="every parameter of a scene with unit, default and range; "
+                       "of a run file with --config: the TOML that reruns it")
+    s.add_argument("scene", help="scene name, or a run file (with --config)")
+    s.add_argument("--config", action="store_true", help="with a run file: print its definition as a case file "
+                   "for 'run --config'")
     s.add_argument("--json", action="store_true")
     r = sub.add_parser("run", help="run a scene headless, writing an HDF5 run file")
     r.add_argument("scene", nargs="?", default=None, help="scene name (not with --resume)")
+    r.add_argument("--config", default=None, metavar="CASE.toml",
+                   help="take scene, preset, [set] values, duration and output options from a TOML file "
+                        "(flags given here win; docs/config.md)")
     r.add_argument("--resume", default=None, metavar="RUN.h5",
                    help="continue this run file from its last checkpoint (by default to its original end; "
                         "--duration S: for S more seconds)")

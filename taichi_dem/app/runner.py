@@ -105,10 +105,15 @@ def run_scene(scene_name: str | None = None, preset: str | None = None, override
     runtime.init(arch=arch, precision=precision, threads=threads)
     writer = None
     if resume is None and out:
+        definition = dict(scene=scene.name, preset=preset, duration=duration, frames_every=frames_every,
+                          checkpoint_every=checkpoint_every, render_every=render_every,
+                          color=render_color if render_every else None, seed=seed, arch=arch, precision=precision,
+                          set={k: values[k] for k in (overrides or {})})
         writer = RunWriter(out, scene=scene.name, preset=preset, config=values, particles=model.particles,
                            overwrite=overwrite, precision=precision, walls=wall_geometry(model),
                            meta=dict(seed=seed, arch=arch, precision=precision, dt=model.dt,
-                                     n_particles=model.particles.n, container=model.container or {}))
+                                     n_particles=model.particles.n, container=model.container or {},
+                                     run_config=definition))
     t0 = _time.perf_counter()
     try:
         with StopSignals() as stop:

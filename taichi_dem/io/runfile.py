@@ -3,7 +3,8 @@
 Layout::
 
     /                 attrs: format, scene, preset, config (JSON of every parameter), version, seed,
-                             arch, precision, dt, n_particles
+                             arch, precision, dt, n_particles, container, run_config (JSON: the run's
+                             definition, taichi_dem.app.runconfig), result
     /particles/       species, radius, half_shaft, mass, tag            (N,)   N = all particles ever created
                       left_time (N,), left_position (N,3): when and where a particle left (NaN while alive)
     /frames/          time (F,), position (F,N,3), orientation (F,N,4; w,x,y,z), velocity (F,N,3),

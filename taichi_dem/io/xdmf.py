@@ -74,7 +74,8 @@ class _Layout:
     """What the frame grids need to know of a run file: names, sizes, types."""
 
     def __init__(self, h5name: str, n: int, float_dtype, particle_dtypes: dict, has_rods: bool):
-        self.h5, self.n, self.float, self.pdt, self.has_rods = h5name, n, np.dtype(float_dtype), particle_dtypes, has_rods
+        self.h5, self.n, self.float = h5name, n, np.dtype(float_dtype)
+        self.pdt, self.has_rods = particle_dtypes, has_rods
 
     @classmethod
     def of(cls, f, h5name: str) -> "_Layout":
