@@ -14,7 +14,17 @@ Beside the package: ``scenes/`` builds models with the engine (and renders with 
 scene measures from images); ``analysis/`` is pure NumPy/OpenCV and imports nothing of taichi-dem.
 docs/architecture.md draws the step and says where to add a wall, a scene, an observable.
 
-Importing the package does not initialise Taichi; see :mod:`taichi_dem.engine.runtime`.
+The Python API (docs/api.md), for scripts and notebooks:
+
+- :func:`run` ``(scene, preset=None, **overrides) -> (result, run)``: a scene run as ``taichi-dem run``;
+- :class:`Simulation` ``(scene, preset=None, **overrides)``: a scene stepped from Python
+  (``sim.run(0.1)``, ``sim.time``, ``sim.state()``, ``sim.set_state(...)``, ``sim.add``,
+  ``sim.remove``, ``sim.forces()``, ``sim.contacts()``, ``sim.every(n, fn)``);
+- :func:`open_run` ``(path) -> Run``: a run file's frames, series, config and result;
+- :class:`Model`, :class:`Particles`, :class:`ContactLaw`, ... to write a scene of one's own.
+
+Importing the package does not initialise Taichi (nor import it): these names load on first use, and
+Taichi starts in the API's entry points; see :mod:`taichi_dem.engine.runtime`.
 """
 import os as _os
 
@@ -23,3 +33,23 @@ _os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "False")
 _os.environ.setdefault("TI_LOG_LEVEL", "warn")
 
 __version__ = "0.1.0"
+
+# the API, loaded on first use: ``import taichi_dem`` stays light (no Taichi)
+_API = {"run": "taichi_dem.app.api", "Simulation": "taichi_dem.app.api", "open_run": "taichi_dem.app.api",
+        "Run": "taichi_dem.io.run", "Model": "taichi_dem.engine", "Particles": "taichi_dem.engine",
+        "ContactLaw": "taichi_dem.engine", "Plane": "taichi_dem.engine", "Cylinder": "taichi_dem.engine",
+        "Vibration": "taichi_dem.engine", "Param": "taichi_dem.engine", "ParameterError": "taichi_dem.engine"}
+__all__ = ["run", "Simulation", "open_run", "Run", "Model", "Particles", "ContactLaw", "Plane", "Cylinder",
+           "Vibration", "Param", "ParameterError", "__version__"]
+
+
+def __getattr__(name):
+    if name in _API:
+        import importlib
+
+        return getattr(importlib.import_module(_API[name]), name)
+    raise AttributeError(f"module 'taichi_dem' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_API))

@@ -50,9 +50,10 @@ class Particles:
     angular_velocity: np.ndarray | None = None  # (N,3) rad/s, world frame
 
     def __post_init__(self):
-        n = len(self.radius)
+        # a scalar radius (as every other per-particle value but the position) is broadcast
+        n = np.size(self.radius) if np.ndim(self.radius) else np.size(self.position) // 3
         self.position = np.asarray(self.position, float).reshape(n, 3)
-        self.radius = np.asarray(self.radius, float).reshape(n)
+        self.radius = np.broadcast_to(np.asarray(self.radius, float), (n,)).reshape(n).copy()
         self.half_shaft = np.broadcast_to(np.asarray(self.half_shaft, float), (n,)).copy()
         self.density = np.broadcast_to(np.asarray(self.density, float), (n,)).copy()
         self.species = np.broadcast_to(np.asarray(self.species, np.int32), (n,)).copy()

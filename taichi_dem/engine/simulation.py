@@ -46,26 +46,30 @@ from .model import Model
 from .neighbours import CapacityError, NeighbourListsMixin  # noqa: F401  (re-exported)
 from .pairs import PairContactsMixin
 from .persistent import PersistentStepMixin, persistent_wanted
+from .readout import ReadoutMixin
 from .state import State
 
 
 @ti.data_oriented
 class Simulation(PairContactsMixin, NeighbourListsMixin, PersistentStepMixin, ContainerMixin, CanisterWallsMixin,
-                 DiagnosticsMixin):
+                 DiagnosticsMixin, ReadoutMixin):
     """A :class:`Model` on Taichi fields. Call :func:`taichi_dem.engine.runtime.init` first."""
 
     # fields rewritten before they are read (the step kernels' counters and flags): not in checkpoints
-    SCRATCH = ("halt", "probe_fail", "run_info", "steps_run", "sync", "work")
+    SCRATCH = ("halt", "probe_fail", "run_info", "steps_run", "sync", "work", *ReadoutMixin.READOUT_FIELDS)
     # how this process runs the steps (backend, threads), not the state: a checkpoint written on one
     # backend resumes on another with the choices of the one it resumes on
     HOW_IT_RUNS = ("launch_batch", "max_steps_per_launch", "n_segments", "persistent", "serial",
                    "steps_per_launch", "workers")
 
     def __init__(self, model: Model, steps_per_launch: int | None = None, force_rod_code: bool = False,
-                 persistent: bool | None = None):
+                 persistent: bool | None = None, validate: bool = True):
+        """validate: False skips :meth:`Model.validate` (the caller checked; e.g. particles taken out of a
+        run, which may lie outside the walls, carried into a larger simulation)."""
         if runtime.current() is None:
             raise RuntimeError("call taichi_dem.engine.runtime.init() before building a Simulation")
-        model.validate()
+        if validate:
+            model.validate()
         self.model = model
         self.real = runtime.real_dtype()
         self.precision = runtime.current()["precision"]
@@ -169,6 +173,7 @@ class Simulation(PairContactsMixin, NeighbourListsMixin, PersistentStepMixin, Co
         self.flag = ti.field(ti.i32, shape=())   # bit 0: rebuild needed, bit 1: non-finite value seen
         self.halt = ti.field(ti.i32, shape=())   # the launch path: the flag as a launch found it
         self.steps_run = ti.field(ti.i32, shape=())   # the launch path: steps done since the host reset it
+        self.setup_readout()
         # --- neighbour search ----------------------------------------------------------
         br = p.bounding_radius
         # default skin: a fifth of the mean bounding diameter (a rod's tips sweep further than its
@@ -249,6 +254,33 @@ class Simulation(PairContactsMixin, NeighbourListsMixin, PersistentStepMixin, Co
             self.steps_run[None] += ksteps
 
     @ti.func
+    def add_wall_forces(self, i, b, x, v, w, r, m, sp, off, wall_vel, t, dt, F, T):
+        """F, T (force and torque on particle i) plus those of every wall it touches: planes and the
+        cylinder per shaft end, then coils and mesh walls; updates the wall springs ``wall_xi``."""
+        zero = ti.Vector([0.0, 0.0, 0.0])
+        for e in ti.static(range(self.n_ends)):
+            end, active = self.shaft_end(i, b, x, e)
+            if active:
+                for wi in range(ti.static(self.n_walls)):
+                    gap, n_, moves = self.wall_gap(wi, end, off, t)
+                    slot = wi * ti.static(self.n_ends) + e
+                    if gap < 1.05 * r:
+                        vw = zero
+                        if moves:
+                            vw = wall_vel
+                        f, tq = self.wall_contact(i, slot, end, x, v, w, r, m, sp, n_, gap, vw, dt)
+                        F += f
+                        T += tq
+                    elif gap < 2.0 * r:
+                        # leaving: a contact that ended cannot have moved a radius in one step
+                        self.wall_xi[i, slot] = zero
+        if ti.static(self.has_coils or self.has_meshes):   # spheres only (Model.validate)
+            f, tq = self.canister_wall_forces(i, x, v, w, r, m, sp, t, dt)
+            F += f
+            T += tq
+        return F, T
+
+    @ti.func
     def advance_particle(self, i, nb: ti.template(), c, b, dt, off, wall_vel, ksteps: ti.template(), t):
         """Forces on particle i from buffer b, integrated into buffer 1 - b; t: the step's start time (s, f64)."""
         g = ti.Vector(self.gravity)
@@ -286,27 +318,7 @@ class Simulation(PairContactsMixin, NeighbourListsMixin, PersistentStepMixin, Co
                             T += ti.Vector([res[3], res[4], res[5]])
                         else:                              # the common application point
                             T += self.min_image(ti.Vector([res[3], res[4], res[5]]) - x).cross(f)
-                # walls, per shaft end (planes, then the cylinder)
-                for e in ti.static(range(self.n_ends)):
-                    end, active = self.shaft_end(i, b, x, e)
-                    if active:
-                        for wi in range(ti.static(self.n_walls)):
-                            gap, n_, moves = self.wall_gap(wi, end, off, t)
-                            slot = wi * ti.static(self.n_ends) + e
-                            if gap < 1.05 * r:
-                                vw = zero
-                                if moves:
-                                    vw = wall_vel
-                                f, tq = self.wall_contact(i, slot, end, x, v, w, r, m, sp, n_, gap, vw, dt)
-                                F += f
-                                T += tq
-                            elif gap < 2.0 * r:
-                                # leaving: a contact that ended cannot have moved a radius in one step
-                                self.wall_xi[i, slot] = zero
-                if ti.static(self.has_coils or self.has_meshes):   # spheres only (Model.validate)
-                    f, tq = self.canister_wall_forces(i, x, v, w, r, m, sp, t, dt)
-                    F += f
-                    T += tq
+                F, T = self.add_wall_forces(i, b, x, v, w, r, m, sp, off, wall_vel, t, dt, F, T)
                 # --- integrate: semi-implicit Euler (leapfrog) on v_half and L_half; the velocities the
                 # contacts see are estimated at the new time, v(t+dt) ~ v_half + dt/2 a, which makes
                 # the velocity-dependent (damping) forces second-order accurate
