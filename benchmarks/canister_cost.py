@@ -30,7 +30,7 @@ def main(argv=None) -> int:
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
 
-    import scenes
+    from taichi_dem import scenes
     from taichi_dem.engine import Particles, Simulation, parse_set, runtime
 
     sc = scenes.get("canister")

@@ -19,7 +19,7 @@ def registry() -> dict[str, Scene]:
     """Every scene of this package by name, in the order of ``taichi-dem list``."""
     out = {}
     for m in _MODULES:
-        mod = importlib.import_module(f"scenes.{m}")
+        mod = importlib.import_module(f"{__name__}.{m}")
         out[mod.SCENE.name] = mod.SCENE
     return out
 

@@ -234,8 +234,8 @@ def image_angle(image, meta, rim_height: float) -> dict:
     height above the rim (:func:`analysis.heap.flank_angles` with the rim as the foot: the ring's top
     edge, visible on the bench photographs). Also ``conical_deg`` = atan(apex height above the rim /
     base radius), the thesis' "conical geometry" estimate, needs the base radius: left to the caller."""
-    from analysis.heap import flank_angles
-    from analysis.profile import analyze_profile
+    from taichi_dem.analysis.heap import flank_angles
+    from taichi_dem.analysis.profile import analyze_profile
 
     prof = analyze_profile(image, meta)
     res = flank_angles(prof["x"], prof["z"], base_z=rim_height, jump=np.inf)
@@ -276,7 +276,7 @@ def measure(v: dict, state: dict, radius: np.ndarray, width: int = 1280, height:
     views of them: ``n_views`` photographs around the heap (the side view of the heap turned about its
     axis by k * 180 deg / n_views), each giving two flanks; ``angle_from_image_deg`` is the mean of all
     the flanks, ``angle_from_side_image_deg`` that of the first (unturned) side view alone."""
-    from analysis.heap import flank_angles, heap_angle_from_positions
+    from taichi_dem.analysis.heap import flank_angles, heap_angle_from_positions
     from taichi_dem.render.renderer import render_frame
 
     n_views = int(v["n_views"] if n_views is None else n_views)

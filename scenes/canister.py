@@ -28,9 +28,9 @@ import math
 
 import numpy as np
 
-from analysis.coil import blocking_angle_deg
-from analysis.discharge import fifo_rank_correlation
-from analysis.dosing import (average_dose, cycle_interval_masses, cycle_windows, dose_masses, dose_masses_by_species,
+from taichi_dem.analysis.coil import blocking_angle_deg
+from taichi_dem.analysis.discharge import fifo_rank_correlation
+from taichi_dem.analysis.dosing import (average_dose, cycle_interval_masses, cycle_windows, dose_masses, dose_masses_by_species,
                              npm)
 from taichi_dem.engine.model import Model, Particles, Plane
 from taichi_dem.engine.moving_walls import Coil, Mesh, Rotation, Sink

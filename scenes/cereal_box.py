@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from analysis.segregation import bed_height, layer_mass_fractions, relative_error_eq26
+from taichi_dem.analysis.segregation import bed_height, layer_mass_fractions, relative_error_eq26
 from taichi_dem.engine.model import Model, Particles
 from taichi_dem.engine.params import Param, ParameterError
 

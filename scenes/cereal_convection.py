@@ -31,8 +31,8 @@ import weakref
 
 import numpy as np
 
-from analysis.convection import convection_direction, tracer_time_to_surface
-from analysis.segregation import bed_height
+from taichi_dem.analysis.convection import convection_direction, tracer_time_to_surface
+from taichi_dem.analysis.segregation import bed_height
 from taichi_dem.engine.model import Model, Particles
 from taichi_dem.engine.params import Param, ParameterError
 

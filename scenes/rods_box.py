@@ -36,9 +36,9 @@ import math
 
 import numpy as np
 
-from analysis.energy import mean_fluctuant_kinetic_energy
-from analysis.rods import bottom_layers_mean_angle, mean_angle_with_horizontal, rod_axis_from_quaternion
-from analysis.segregation import bed_height
+from taichi_dem.analysis.energy import mean_fluctuant_kinetic_energy
+from taichi_dem.analysis.rods import bottom_layers_mean_angle, mean_angle_with_horizontal, rod_axis_from_quaternion
+from taichi_dem.analysis.segregation import bed_height
 from taichi_dem.engine.model import Model, Particles
 from taichi_dem.engine.params import Param, ParameterError
 

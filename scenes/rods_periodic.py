@@ -57,9 +57,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from analysis.energy import (classify_regime, mean_fluctuant_kinetic_energy, peak_fluctuant_energy,
+from taichi_dem.analysis.energy import (classify_regime, mean_fluctuant_kinetic_energy, peak_fluctuant_energy,
                              potential_barriers)
-from analysis.rods import vertical_ordering_ratio
+from taichi_dem.analysis.rods import vertical_ordering_ratio
 from taichi_dem.engine.model import Model, Particles
 from taichi_dem.engine.params import Param
 

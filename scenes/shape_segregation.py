@@ -56,8 +56,8 @@ import math
 
 import numpy as np
 
-from analysis.rods import mean_angle_with_horizontal, rod_axis_from_quaternion
-from analysis.segregation import bed_height, top_half_number_fraction, vsr, vsr_time_average
+from taichi_dem.analysis.rods import mean_angle_with_horizontal, rod_axis_from_quaternion
+from taichi_dem.analysis.segregation import bed_height, top_half_number_fraction, vsr, vsr_time_average
 from taichi_dem.engine.model import Cylinder, Model, Particles, Plane
 from taichi_dem.engine.params import Param, ParameterError
 

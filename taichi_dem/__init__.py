@@ -10,8 +10,10 @@ Four layers, each a subpackage; imports run one way, from the top down::
       |
     engine/   model (what a scene is), state (what changes), the DEM step and its physics
 
-Beside the package: ``scenes/`` builds models with the engine (and renders with render/ where a
-scene measures from images); ``analysis/`` is pure NumPy/OpenCV and imports nothing of taichi-dem.
+Beside the package in the source tree, installed inside it: ``scenes/`` is ``taichi_dem.scenes`` (builds
+models with the engine, renders with render/ where a scene measures from images); ``analysis/`` is
+``taichi_dem.analysis`` (pure NumPy/OpenCV, imports nothing else of taichi-dem). pyproject.toml maps them
+(setuptools ``package-dir``); the top-level names ``scenes`` and ``analysis`` of earlier versions are gone.
 docs/architecture.md draws the step and says where to add a wall, a scene, an observable.
 
 The Python API (docs/api.md), for scripts and notebooks:
@@ -21,7 +23,8 @@ The Python API (docs/api.md), for scripts and notebooks:
   (``sim.run(0.1)``, ``sim.time``, ``sim.state()``, ``sim.set_state(...)``, ``sim.add``,
   ``sim.remove``, ``sim.forces()``, ``sim.contacts()``, ``sim.every(n, fn)``);
 - :func:`open_run` ``(path) -> Run``: a run file's frames, series, config and result;
-- :class:`Model`, :class:`Particles`, :class:`ContactLaw`, ... to write a scene of one's own.
+- :class:`Model`, :class:`Particles`, :class:`ContactLaw`, ..., :class:`Scene` to write a scene of one's own;
+  ``taichi_dem.scenes.registry()`` the built-in scenes.
 
 Importing the package does not initialise Taichi (nor import it): these names load on first use, and
 Taichi starts in the API's entry points; see :mod:`taichi_dem.engine.runtime`.
@@ -38,18 +41,23 @@ __version__ = "0.1.0"
 _API = {"run": "taichi_dem.app.api", "Simulation": "taichi_dem.app.api", "open_run": "taichi_dem.app.api",
         "Run": "taichi_dem.io.run", "Model": "taichi_dem.engine", "Particles": "taichi_dem.engine",
         "ContactLaw": "taichi_dem.engine", "Plane": "taichi_dem.engine", "Cylinder": "taichi_dem.engine",
-        "Vibration": "taichi_dem.engine", "Param": "taichi_dem.engine", "ParameterError": "taichi_dem.engine"}
-__all__ = ["run", "Simulation", "open_run", "Run", "Model", "Particles", "ContactLaw", "Plane", "Cylinder",
+        "Vibration": "taichi_dem.engine", "Param": "taichi_dem.engine", "ParameterError": "taichi_dem.engine",
+        "Scene": "taichi_dem.scenes.base"}
+# subpackages reachable as attributes without their own import (``taichi_dem.scenes.registry()``)
+_SUBPACKAGES = ("app", "engine", "io", "render", "scenes", "analysis")
+__all__ = ["run", "Simulation", "open_run", "Run", "Scene", "scenes", "analysis", "Model", "Particles", "ContactLaw", "Plane", "Cylinder",
            "Vibration", "Param", "ParameterError", "__version__"]
 
 
 def __getattr__(name):
-    if name in _API:
-        import importlib
+    import importlib
 
+    if name in _API:
         return getattr(importlib.import_module(_API[name]), name)
+    if name in _SUBPACKAGES:
+        return importlib.import_module(f"{__name__}.{name}")
     raise AttributeError(f"module 'taichi_dem' has no attribute {name!r}")
 
 
 def __dir__():
-    return sorted(set(globals()) | set(_API))
+    return sorted(set(globals()) | set(_API) | set(_SUBPACKAGES))

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from analysis import convection as cv
+from taichi_dem.analysis import convection as cv
 
 BOX = (0.0, 0.193, 0.0, 0.057)          # cereal box footprint, long along x
 

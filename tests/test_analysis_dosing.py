@@ -2,8 +2,8 @@
 import numpy as np
 import pytest
 
-from analysis import coil, discharge
-from analysis import dosing as ds
+from taichi_dem.analysis import coil, discharge
+from taichi_dem.analysis import dosing as ds
 
 NAN = np.nan
 

@@ -5,7 +5,7 @@ import sys
 import numpy as np
 import pytest
 
-from analysis import energy
+from taichi_dem.analysis import energy
 
 
 def test_bulk_motion_carries_no_fluctuant_energy():

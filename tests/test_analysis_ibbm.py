@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from analysis import ibbm
+from taichi_dem.analysis import ibbm
 
 TWO_PI = 2 * math.pi
 

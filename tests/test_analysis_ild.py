@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from analysis import ild
+from taichi_dem.analysis import ild
 
 
 def _row(pattern):

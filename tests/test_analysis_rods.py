@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from analysis import rods
+from taichi_dem.analysis import rods
 
 
 def _quat_about(axis, angle):

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from analysis import segregation as seg
+from taichi_dem.analysis import segregation as seg
 
 
 def _stratified_bed(rng, counts_small, n_per_layer=20, d=0.01):

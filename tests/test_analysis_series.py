@@ -6,7 +6,7 @@ import h5py
 import numpy as np
 import pytest
 
-from analysis.series import ensemble_summary, window_mean
+from taichi_dem.analysis.series import ensemble_summary, window_mean
 from taichi_dem.app.cli import main as cli_main
 
 

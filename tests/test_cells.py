@@ -3,7 +3,7 @@ with and without periodic x."""
 import numpy as np
 import pytest
 
-from scenes.builders import random_fill, random_orientations
+from taichi_dem.scenes.builders import random_fill, random_orientations
 from taichi_dem.engine.geometry import segment_distance_np
 from taichi_dem.engine.model import quat_axis_np
 from taichi_dem.engine.simulation import Simulation

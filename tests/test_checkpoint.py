@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 import taichi as ti
 
-import scenes
+from taichi_dem import scenes
 from taichi_dem.engine import runtime
 from taichi_dem.io.checkpoint import checkpoint_info, restore_checkpoint, save_checkpoint
 from taichi_dem.io.runfile import RunWriter, latest_checkpoint, read_run

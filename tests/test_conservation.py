@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from scenes.builders import random_fill, random_orientations
+from taichi_dem.scenes.builders import random_fill, random_orientations
 from taichi_dem.engine.model import quat_axis_np, spherocylinder_inertia
 from taichi_dem.engine.simulation import Simulation
 

@@ -6,9 +6,9 @@ import math
 import numpy as np
 import pytest
 
-from analysis import heap as H
-from analysis import synthetic as S
-from analysis.imagemeta import write_png
+from taichi_dem.analysis import heap as H
+from taichi_dem.analysis import synthetic as S
+from taichi_dem.analysis.imagemeta import write_png
 
 
 @pytest.mark.parametrize("angle,seed,radius_px", [(28.8, 0, 200.0), (20.0, 1, 200.0), (40.0, 2, 150.0)])

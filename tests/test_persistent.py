@@ -7,7 +7,7 @@ runs without fast math here: with it LLVM may reassociate one formula differentl
 import numpy as np
 import pytest
 
-import scenes
+from taichi_dem import scenes
 from taichi_dem.engine import runtime
 
 

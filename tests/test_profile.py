@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from analysis import profile as P
-from analysis import synthetic as S
-from analysis.imagemeta import write_png
+from taichi_dem.analysis import profile as P
+from taichi_dem.analysis import synthetic as S
+from taichi_dem.analysis.imagemeta import write_png
 from taichi_dem.app.commands import cli_profile
 
 W = 480

@@ -12,7 +12,7 @@ import h5py
 import numpy as np
 import pytest
 
-from analysis.imagemeta import read_meta, world_to_pixel
+from taichi_dem.analysis.imagemeta import read_meta, world_to_pixel
 
 W, H = 400, 300
 BOUNDS = [-0.02, 0.06, -0.03, 0.03, 0.0, 0.06]        # 0.08 x 0.06 m: s = 2e-4 m/px in side view

@@ -5,7 +5,7 @@ import os
 import numpy as np
 import pytest
 
-from analysis.imagemeta import read_meta
+from taichi_dem.analysis.imagemeta import read_meta
 
 from taichi_dem.engine.model import ContactLaw, Model, Particles, Plane
 

@@ -18,10 +18,10 @@ import math
 import numpy as np
 import pytest
 
-from analysis import profile as P
-from analysis import rod_angle as RA
-from analysis.imagemeta import write_png
-from analysis.rods import angle_with_horizontal, rod_axis_from_quaternion
+from taichi_dem.analysis import profile as P
+from taichi_dem.analysis import rod_angle as RA
+from taichi_dem.analysis.imagemeta import write_png
+from taichi_dem.analysis.rods import angle_with_horizontal, rod_axis_from_quaternion
 from taichi_dem.engine.model import quat_from_axis_np
 
 

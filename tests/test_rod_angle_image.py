@@ -6,9 +6,9 @@ import math
 import numpy as np
 import pytest
 
-from analysis import rod_angle as R
-from analysis import synthetic as S
-from analysis.imagemeta import write_png
+from taichi_dem.analysis import rod_angle as R
+from taichi_dem.analysis import synthetic as S
+from taichi_dem.analysis.imagemeta import write_png
 from taichi_dem.app.commands import cli_rod_angle
 
 

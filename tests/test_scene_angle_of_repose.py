@@ -7,7 +7,7 @@ plausible angle of repose of frictional spheres without rolling resistance (mu =
 import numpy as np
 import pytest
 
-import scenes
+from taichi_dem import scenes
 from taichi_dem.engine.params import ParameterError
 from taichi_dem.app.runner import run_scene
 

@@ -6,7 +6,7 @@ import h5py
 import numpy as np
 import pytest
 
-from analysis.dosing import cycle_windows, dose_masses
+from taichi_dem.analysis.dosing import cycle_windows, dose_masses
 from taichi_dem.app import run_scene
 from taichi_dem.app.cli import main as cli_main
 

@@ -6,10 +6,10 @@ import math
 import numpy as np
 import pytest
 
-import scenes
-from analysis.rods import mean_angle_with_horizontal, rod_axis_from_quaternion
-from analysis.segregation import vsr
-from scenes import cereal_box, cereal_convection, rods_box, rods_periodic, shape_segregation
+from taichi_dem import scenes
+from taichi_dem.analysis.rods import mean_angle_with_horizontal, rod_axis_from_quaternion
+from taichi_dem.analysis.segregation import vsr
+from taichi_dem.scenes import cereal_box, cereal_convection, rods_box, rods_periodic, shape_segregation
 from taichi_dem.app.cli import main as cli_main
 from taichi_dem.app.runner import run_scene
 
@@ -33,7 +33,7 @@ _FILLS = {}
 def cached_fills(monkeypatch):
     """The cereal presets differ only in their contact laws: reuse the (slow, pure-Python) random fill of
     a geometry already built with the same seed (same arguments give the same result)."""
-    from scenes import containers
+    from taichi_dem.scenes import containers
 
     def fill(lx, ly, radii, packing, rng, *a, **kw):
         key = (lx, ly, packing, tuple(np.asarray(r).tobytes() for r in radii), a, tuple(sorted(kw.items())))

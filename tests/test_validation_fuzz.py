@@ -13,7 +13,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-import scenes
+from taichi_dem import scenes
 from taichi_dem.app import cli
 from taichi_dem.engine import runtime
 from taichi_dem.engine.params import ParameterError, parse_set

@@ -29,7 +29,7 @@ def _read(path: str):
 
 def _window_means(path: str, series: dict, window) -> dict:
     """{name: mean over the window} of every series of a run; ValueError names the run."""
-    from analysis.series import window_mean
+    from taichi_dem.analysis.series import window_mean
 
     t0, t1 = window
     if len(series.get("time", ())) == 0:
@@ -101,7 +101,7 @@ def analyze_run(path: str, json_only: bool = False, plots: bool = True, window=N
 def phase_diagram(paths, out_png: str, json_only: bool = False) -> int:
     """The phase diagram of thesis Fig 3.13 from finished ``rods_periodic`` runs: one point per run at
     (peak E_K / U_R, peak E_K / U_V), coloured by its Vertical Ordering Ratio, labelled by preset."""
-    from analysis.energy import phase_diagram_points, plot_phase_diagram
+    from taichi_dem.analysis.energy import phase_diagram_points, plot_phase_diagram
 
     rows = []
     for path in paths:
@@ -181,7 +181,7 @@ def ensemble(paths, window, json_only: bool = False) -> int:
     """Repeated runs of one configuration (different seeds): each run's mean of every series over the
     window t0 < t <= t1 and, per series, the ensemble mean, sample standard deviation and standard error
     (``analysis.series.ensemble_summary``). Runs of different scenes or configurations are refused."""
-    from analysis.series import ensemble_summary
+    from taichi_dem.analysis.series import ensemble_summary
 
     runs = []
     try:

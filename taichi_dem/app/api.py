@@ -352,7 +352,7 @@ class Simulation:
                                    alive=s["alive"])
         meta.update(time=self.time, color=color, scene=self.scene.name if self.scene else "")
         if path:
-            from analysis.imagemeta import write_png
+            from taichi_dem.analysis.imagemeta import write_png
 
             os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
             write_png(path, image, meta)

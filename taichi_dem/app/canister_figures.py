@@ -18,7 +18,7 @@ import os
 import h5py
 import numpy as np
 
-from analysis.dosing import cycle_interval_masses, cycle_windows, dose_masses, dose_masses_by_species, npm
+from taichi_dem.analysis.dosing import cycle_interval_masses, cycle_windows, dose_masses, dose_masses_by_species, npm
 
 N_INTERVALS = 8
 

@@ -146,7 +146,7 @@ def cmd_bench(args, scenes) -> int:
 
 
 def cmd_ibbm(args, scenes=None) -> int:
-    from analysis.ibbm import ibbm_summary
+    from taichi_dem.analysis.ibbm import ibbm_summary
 
     if not (math.isfinite(args.gamma) and args.gamma >= 0):
         raise ParameterError(f"--gamma {args.gamma!r} must be a finite peak acceleration >= 0 (in g)")

@@ -14,9 +14,9 @@ import sys
 
 import numpy as np
 
-from analysis.imagemeta import read_meta
-from analysis.profile import ProfileError, profile_image, read_image, to_jsonable, write_profile_outputs
-from analysis.rod_angle import rod_angles_from_image
+from taichi_dem.analysis.imagemeta import read_meta
+from taichi_dem.analysis.profile import ProfileError, profile_image, read_image, to_jsonable, write_profile_outputs
+from taichi_dem.analysis.rod_angle import rod_angles_from_image
 
 from ..render import VIEWS, render_run, viewer
 from ..render.frames import CLI_COLOR_MODES

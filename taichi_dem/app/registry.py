@@ -3,8 +3,8 @@
 The app never imports ``scenes/`` (the layer that builds on the engine) by name. A package offers
 scenes through an entry point in the group ``taichi_dem.scenes`` that names a mapping of scene
 name -> scene, or a callable returning one; taichi-dem declares its own (``pyproject.toml``:
-``builtin = "scenes:registry"``), and a user's package can add more the same way. A scene is any
-object with the attributes of :class:`scenes.base.Scene` (name, summary, params, presets, build,
+``builtin = "taichi_dem.scenes:registry"``), and a user's package can add more the same way. A scene is any
+object with the attributes of :class:`taichi_dem.scenes.base.Scene` (name, summary, params, presets, build,
 duration, observables, series, drive, thesis, resolve).
 """
 from __future__ import annotations

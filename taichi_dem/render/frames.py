@@ -13,7 +13,7 @@ import os
 
 import numpy as np
 
-from analysis.imagemeta import write_png
+from taichi_dem.analysis.imagemeta import write_png
 
 from ..io import open_run
 from .colors import colors_for
