@@ -57,37 +57,92 @@ def cli_render(argv=None) -> int:
 
 
 def _parse_view(argv):
-    p = argparse.ArgumentParser(prog="taichi-dem view", description="Replay a run file in a 3-D window.")
-    p.add_argument("run", help="HDF5 run file written by `taichi-dem run`")
+    p = _Parser(prog="taichi-dem view", description="A run file replayed, or a scene stepped (--live), in a 3-D window.")
+    p.add_argument("run", nargs="?", help="HDF5 run file written by `taichi-dem run` (not with --live)")
+    p.add_argument("--live", metavar="SCENE", default=None, help="step scene SCENE and draw it as it runs")
+    p.add_argument("--preset", default=None, help="--live: the scene's preset")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="--live: a parameter value")
+    p.add_argument("--seed", type=int, default=0, help="--live: random seed of the scene's build")
+    p.add_argument("--every", type=float, default=None, metavar="S",
+                   help="--live: simulated seconds stepped per drawing (default: the scene's frame interval, "
+                        "at most 1/60 s)")
+    p.add_argument("--out", default=None, help="--live: run file that w writes frames and checkpoints into "
+                                              "(default live-SCENE.h5)")
+    p.add_argument("--overwrite", action="store_true", help="--live: replace --out if it exists")
     p.add_argument("--color", choices=viewer.COLOR_CYCLE, default="species", help="initial colour mode")
-    p.add_argument("--fps", type=float, default=30.0, help="frames of the run shown per second")
+    p.add_argument("--fps", type=float, default=30.0, help="advances (frames, live steps) per second at most")
+    p.add_argument("--paused", action="store_true", help="start paused (n steps, space plays)")
+    p.add_argument("--shots", default=".", help="folder for the screenshots p saves (default .)")
     p.add_argument("--width", type=int, default=1280)
     p.add_argument("--height", type=int, default=720)
-    p.add_argument("--arch", default="cpu", help="Taichi backend for the window's fields (default cpu)")
+    p.add_argument("--arch", default="cpu", help="Taichi backend (default cpu)")
+    p.add_argument("--threads", type=int, default=None, help="--live: CPU threads")
     return p.parse_args(argv)
 
 
+def _live_setup(args):
+    """The scene, values and stepping interval of --live, checked before anything compiles."""
+    from ..engine.params import ParameterError, parse_set
+    from .registry import as_registry
+
+    if args.run is not None:
+        raise ParameterError("view: give a RUN.h5 or --live SCENE, not both")
+    scene = as_registry(None).get(args.live)
+    overrides = parse_set(args.set)
+    values = scene.resolve(args.preset, overrides)
+    every = args.every
+    if every is None:
+        wanted = scene.schedule(values) if getattr(scene, "schedule", None) is not None else {}
+        every = min(wanted.get("frames_every") or 1 / 60, 1 / 60)
+    if not every > 0:
+        raise ParameterError(f"--every {every!r} must be > 0 s")
+    out = args.out or f"live-{scene.name}.h5"
+    if os.path.exists(out) and not args.overwrite:
+        raise ParameterError(f"--out {out} exists; pass --overwrite to replace it")
+    return scene, overrides, every, out
+
+
 def cli_view(argv=None) -> int:
-    """Entry point of ``taichi-dem view``; returns the exit code (2: no display, no Vulkan, bad file)."""
+    """Entry point of ``taichi-dem view``; returns the exit code (2: no display, no Vulkan, bad input)."""
+    from ..engine.params import ParameterError
+
     try:
         args = _parse_view(argv)
+        if args.width < 1 or args.height < 1 or not args.fps > 0:
+            raise ParameterError(f"window {args.width}x{args.height} and --fps {args.fps:g} must be positive")
+        if args.live is not None:
+            live = _live_setup(args)
+        elif args.run is None:
+            raise ParameterError("view: give a RUN.h5, or --live SCENE")
+        else:
+            live = None
+            if not os.path.isfile(args.run):
+                raise ParameterError(f"no such run file: {args.run}")
+            source = viewer.RunFrames(args.run)
     except SystemExit as e:
         return int(e.code or 0)
-    if not os.path.isfile(args.run):
-        print(f"taichi-dem view: error: no such run file: {args.run}", file=sys.stderr)
+    except (_ArgError, ParameterError, ValueError, OSError, KeyError) as e:
+        print(f"taichi-dem view: error: {e.args[0] if e.args else e}", file=sys.stderr)
         return 2
     reason = viewer.display_problem()
     if reason:
         print(f"{viewer.NEEDS} ({reason})", file=sys.stderr)
         return 2
+    title = f"taichi-dem view {args.live if live else os.path.basename(args.run)}"
     try:
-        window = viewer.open_window(f"taichi-dem view {os.path.basename(args.run)}", args.width, args.height,
-                                    args.arch)
+        window = viewer.open_window(title, args.width, args.height, args.arch)
     except Exception as e:  # GGUI raises RuntimeError or its own errors when Vulkan is missing
         print(f"{viewer.NEEDS} ({type(e).__name__}: {str(e).strip().splitlines()[0] if str(e).strip() else 'no detail'})",
               file=sys.stderr)
         return 2
-    return viewer.replay(window, args.run, args.color, args.fps)
+    if live:
+        from .api import Simulation
+        from .live import LiveSimulation
+
+        scene, overrides, every, out = live
+        sim = Simulation(scene, args.preset, seed=args.seed, arch=args.arch, threads=args.threads, **overrides)
+        source = LiveSimulation(sim, every, out, overwrite=args.overwrite)
+    return viewer.run_window(window, source, args.color, args.fps, args.paused, args.shots)
 
 
 class _ArgError(Exception):

@@ -284,7 +284,6 @@ class Simulation(PairContactsMixin, NeighbourListsMixin, PersistentStepMixin, Co
     def advance_particle(self, i, nb: ti.template(), c, b, dt, off, wall_vel, ksteps: ti.template(), t):
         """Forces on particle i from buffer b, integrated into buffer 1 - b; t: the step's start time (s, f64)."""
         g = ti.Vector(self.gravity)
-        zero = ti.Vector([0.0, 0.0, 0.0])
         if True:
             if self.state.alive[i]:
                 x = self.state.pos[b, i]

@@ -1,8 +1,13 @@
-"""Replaying a run file in an interactive Taichi GGUI window (``taichi-dem view RUN.h5``).
+"""A run in an interactive Taichi GGUI window: a run file replayed (``taichi-dem view RUN.h5``) or a
+simulation drawn as it steps (``taichi-dem view --live SCENE``, the source in :mod:`taichi_dem.app.live`).
 
 Controls: drag with the left mouse button to orbit, ``=``/``-`` (or up/down arrows) to zoom,
-left/right arrows to orbit by keys, space to pause, ``n`` to step one frame while paused,
-``c`` to cycle the colour mode (species, tag, speed), escape to quit.
+left/right arrows to orbit by keys, space to pause, ``n`` to step once while paused (a frame; live:
+one drawing interval), ``c`` to cycle the colour mode (species, tag, speed), ``p`` to save a
+screenshot (``view-NAME-K.png`` and a ``.json`` beside it with the camera's view and projection
+matrices), ``w`` to write (live: a frame and a checkpoint into the run file), escape to quit.
+The container's walls are drawn as lines, the outline the offscreen renderer draws
+(:func:`taichi_dem.render.framing.container_segments`), moving with the container.
 
 GGUI draws spheres only, so a spherocylinder is shown as a chain of spheres along its shaft
 (:func:`sphere_chain`), spaced at most half a radius apart. Where there is no display
@@ -16,7 +21,7 @@ import os
 
 import numpy as np
 
-from .framing import shaft_axes
+from .framing import container_segments, shaft_axes
 
 NEEDS = "taichi-dem view needs a display with Vulkan; none found here"
 COLOR_CYCLE = ("species", "tag", "speed")
@@ -55,57 +60,116 @@ def sphere_chain(positions, orientations, radius, half_shaft, alive=None):
 
 
 def open_window(title: str, width: int = 1280, height: int = 720, arch: str = "cpu"):
-    """A GGUI window (initialises Taichi on ``arch``, f32). Raises whatever GGUI raises without Vulkan."""
+    """A GGUI window (initialises Taichi on ``arch``, f32, unless it runs). Raises whatever GGUI raises
+    without Vulkan."""
     import taichi as ti
 
     from ..engine import runtime
 
-    runtime.ensure(arch=arch, precision="f32")
-    return ti.ui.Window(title, (width, height), vsync=True)
+    if runtime.current() is None or runtime.current()["arch"] != arch:
+        runtime.ensure(arch=arch, precision="f32")
+    return ti.ui.Window(title, (width, height), vsync=False, fps_limit=60)
 
 
-def replay(window, run: str, color: str = "species", fps: float = 30.0) -> int:  # pragma: no cover - needs a display
-    """Replay run file ``run`` in ``window`` until it is closed; ``fps``: run frames per second."""
+class RunFrames:
+    """The frames of a run file, as the window's source: :meth:`frame`, :meth:`advance`, :meth:`write`."""
+
+    def __init__(self, path: str):
+        from ..io import open_run
+
+        with open_run(path) as f:
+            self.n_frames = int(f["frames"]["position"].shape[0])
+        if self.n_frames == 0:
+            raise ValueError(f"{path} holds no frames")
+        self.path, self.k = path, 0
+        self.name = os.path.splitext(os.path.basename(path))[0]
+
+    def frame(self) -> dict:
+        from .frames import read_run_frame
+
+        return read_run_frame(self.path, self.k)
+
+    def advance(self):
+        self.k = (self.k + 1) % self.n_frames
+
+    def label(self) -> str:
+        return f"frame {self.k}/{self.n_frames - 1}"
+
+    def write(self) -> str:
+        return "a replay writes nothing (w writes in --live mode)"
+
+    def close(self):
+        pass
+
+
+class _Buffers:
+    """Taichi fields the window draws from, grown when a frame needs more."""
+
+    def __init__(self):
+        self.cap, self.wall_cap = 0, 0
+
+    def spheres(self, centres, radii, colors):
+        import taichi as ti
+
+        m = len(radii)
+        if m > self.cap:
+            self.cap = max(m, 2 * self.cap, 1)
+            self.c = ti.Vector.field(3, ti.f32, shape=self.cap)
+            self.r = ti.field(ti.f32, shape=self.cap)
+            self.k = ti.Vector.field(3, ti.f32, shape=self.cap)
+        pad = self.cap - m
+        self.c.from_numpy(np.pad(np.asarray(centres, np.float32).reshape(-1, 3), ((0, pad), (0, 0))))
+        self.r.from_numpy(np.pad(np.asarray(radii, np.float32), (0, pad)))
+        self.k.from_numpy(np.pad(np.asarray(colors, np.float32).reshape(-1, 3), ((0, pad), (0, 0))))
+        return m
+
+    def walls(self, segments):
+        import taichi as ti
+
+        v = np.asarray(segments, np.float32).reshape(-1, 3)
+        if len(v) > self.wall_cap:
+            self.wall_cap = max(len(v), 2 * self.wall_cap)
+            self.w = ti.Vector.field(3, ti.f32, shape=self.wall_cap)
+        if len(v):
+            self.w.from_numpy(np.pad(v, ((0, self.wall_cap - len(v)), (0, 0))))
+        return len(v)
+
+
+def run_window(window, source, color: str = "species", fps: float = 30.0, paused: bool = False,
+               shots: str = ".") -> int:  # pragma: no cover - needs a display (tests/test_viewer_window.py)
+    """Draw ``source`` (a :class:`RunFrames`, or the live simulation of :mod:`taichi_dem.app.live`) in
+    ``window`` until it is closed; ``fps``: advances per second at most. Returns 0."""
+    import json
     import time
 
     import taichi as ti
 
-    from ..io import open_run
-    from .frames import particle_colors, read_run_frame
+    from .frames import particle_colors
 
-    with open_run(run) as f:
-        n_frames = f["frames"]["position"].shape[0]
-    first = read_run_frame(run, 0)
-    _, _, owner0 = sphere_chain(first["position"], first["orientation"], first["radius"], first["half_shaft"])
-    cap = max(1, len(owner0))
-    centres_f = ti.Vector.field(3, ti.f32, shape=cap)
-    radii_f = ti.field(ti.f32, shape=cap)
-    colors_f = ti.Vector.field(3, ti.f32, shape=cap)
-    lo, hi = first["position"].min(axis=0), first["position"].max(axis=0)
+    buf = _Buffers()
+    mode = COLOR_CYCLE.index(color)
+    canvas, scene, gui = window.get_canvas(), window.get_scene(), window.get_gui()
+    camera = ti.ui.Camera()
+    width, height = window.get_window_shape()
+    state = {}
+
+    def load():
+        fr = source.frame()
+        c, r, own = sphere_chain(fr["position"], fr["orientation"], fr["radius"], fr["half_shaft"], fr["alive"])
+        col = particle_colors(COLOR_CYCLE[mode], fr["species"], fr["tag"], fr["velocity"], len(fr["radius"]))
+        state.update(count=buf.spheres(c, r, col[own][:, ::-1] / 255.0),
+                     lines=buf.walls(container_segments(fr.get("container"), None)), time=fr["time"])
+        return fr
+
+    first = load()
+    x = first["position"][first["alive"]] if first["alive"].any() else first["position"]
+    segs = container_segments(first.get("container"), None).reshape(-1, 3)
+    pts = np.concatenate([x, segs]) if len(segs) else x
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
     target = 0.5 * (lo + hi)
     distance = 2.0 * max(float(np.max(hi - lo)), 1e-3)
     azimuth, elevation = -math.pi / 2, 0.3
-    canvas, scene, gui = window.get_canvas(), window.get_scene(), window.get_gui()
-    camera = ti.ui.Camera()
-    frame, paused, mode = 0, False, COLOR_CYCLE.index(color)
-    last_mouse, last_advance = None, time.perf_counter()
-
-    def load(k):
-        fr = read_run_frame(run, k)
-        c, r, own = sphere_chain(fr["position"], fr["orientation"], fr["radius"], fr["half_shaft"], fr["alive"])
-        col = particle_colors(COLOR_CYCLE[mode], fr["species"], fr["tag"], fr["velocity"], len(fr["radius"]))
-        m = min(len(own), cap)
-        buf_c = np.zeros((cap, 3), np.float32)
-        buf_r = np.zeros(cap, np.float32)
-        buf_k = np.zeros((cap, 3), np.float32)
-        buf_c[:m], buf_r[:m] = c[:m], r[:m]
-        buf_k[:m] = col[own[:m]][:, ::-1] / 255.0
-        centres_f.from_numpy(buf_c)
-        radii_f.from_numpy(buf_r)
-        colors_f.from_numpy(buf_k)
-        return m, fr["time"]
-
-    count, t_sim = load(frame)
+    last_mouse, last_advance, shot, message = None, time.perf_counter(), 0, ""
     while window.running:
         for e in window.get_events(ti.ui.PRESS):
             if e.key == ti.ui.ESCAPE:
@@ -113,11 +177,15 @@ def replay(window, run: str, color: str = "species", fps: float = 30.0) -> int: 
             elif e.key == ti.ui.SPACE:
                 paused = not paused
             elif e.key == "n":
-                frame = (frame + 1) % n_frames
-                count, t_sim = load(frame)
+                source.advance()
+                load()
             elif e.key == "c":
                 mode = (mode + 1) % len(COLOR_CYCLE)
-                count, t_sim = load(frame)
+                load()
+            elif e.key == "w":
+                message = source.write()
+            elif e.key == "p":
+                state["shoot"] = True
             elif e.key in ("=", "+", ti.ui.UP):
                 distance *= 0.9
             elif e.key in ("-", ti.ui.DOWN):
@@ -126,30 +194,58 @@ def replay(window, run: str, color: str = "species", fps: float = 30.0) -> int: 
                 azimuth -= 0.1
             elif e.key == ti.ui.RIGHT:
                 azimuth += 0.1
+        if not window.running:
+            break
         mouse = window.get_cursor_pos()
         if window.is_pressed(ti.ui.LMB) and last_mouse is not None:
             azimuth -= 4.0 * (mouse[0] - last_mouse[0])
             elevation = min(1.5, max(-1.5, elevation - 4.0 * (mouse[1] - last_mouse[1])))
         last_mouse = mouse
         now = time.perf_counter()
-        if not paused and now - last_advance >= 1.0 / fps and n_frames > 1:
-            frame = (frame + 1) % n_frames
-            count, t_sim = load(frame)
+        if not paused and now - last_advance >= 1.0 / fps:
+            source.advance()
+            load()
             last_advance = now
         eye = target + distance * np.array([math.cos(elevation) * math.cos(azimuth),
                                             math.cos(elevation) * math.sin(azimuth), math.sin(elevation)])
         camera.position(*eye)
         camera.lookat(*target)
         camera.up(0.0, 0.0, 1.0)
+        camera.z_near(0.01 * distance)       # GGUI's default 0.1 m would clip a centimetre scene
+        camera.z_far(100.0 * distance)
         scene.set_camera(camera)
         scene.ambient_light((0.3, 0.3, 0.3))
         scene.point_light(pos=tuple(eye + [0.0, 0.0, distance]), color=(0.8, 0.8, 0.8))
-        scene.particles(centres_f, radius=0.0, per_vertex_color=colors_f, per_vertex_radius=radii_f,
-                        index_count=count)
+        if state["count"]:
+            scene.particles(buf.c, radius=0.0, per_vertex_color=buf.k, per_vertex_radius=buf.r,
+                            index_count=state["count"])
+        if state["lines"]:
+            scene.lines(buf.w, width=2.0, color=(0.35, 0.35, 0.35), vertex_count=state["lines"])
         canvas.set_background_color((1.0, 1.0, 1.0))
         canvas.scene(scene)
-        with gui.sub_window("run", 0.01, 0.01, 0.32, 0.12):
-            gui.text(f"frame {frame}/{n_frames - 1}  t = {t_sim:.4f} s  colour {COLOR_CYCLE[mode]}")
-            gui.text("drag: orbit  =/-: zoom  space: pause  n: step  c: colour")
+        with gui.sub_window(source.name, 0.01, 0.01, 0.6, 0.17):
+            gui.text(f"{source.label()}  t = {state['time']:.4f} s  colour {COLOR_CYCLE[mode]}"
+                     + ("  (paused)" if paused else ""))
+            gui.text("drag: orbit  =/-: zoom  space: pause  n: step  c: colour  p: screenshot  w: write")
+            if message:
+                gui.text(message)
+        if state.pop("shoot", False):
+            path = os.path.join(shots, f"view-{source.name}-{shot:03d}.png")
+            os.makedirs(shots, exist_ok=True)
+            window.save_image(path)
+            with open(path + ".json", "w") as f:
+                json.dump(dict(view=np.asarray(camera.get_view_matrix()).tolist(),
+                               projection=np.asarray(camera.get_projection_matrix(width / height)).tolist(),
+                               width=width, height=height, time=state["time"], label=source.label(),
+                               eye=eye.tolist(), target=target.tolist()), f)
+            message = f"saved {path}"
+            shot += 1
         window.show()
+    source.close()
     return 0
+
+
+def replay(window, run: str, color: str = "species", fps: float = 30.0, paused: bool = False,
+           shots: str = ".") -> int:  # pragma: no cover - needs a display
+    """Replay run file ``run`` in ``window`` until it is closed (:func:`run_window`)."""
+    return run_window(window, RunFrames(run), color, fps, paused, shots)
