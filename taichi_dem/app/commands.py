@@ -16,17 +16,21 @@ import numpy as np
 
 from taichi_dem.analysis.imagemeta import read_meta
 from taichi_dem.analysis.profile import ProfileError, profile_image, read_image, to_jsonable, write_profile_outputs
+from taichi_dem.analysis.heap import heap_flanks
 from taichi_dem.analysis.rod_angle import rod_angles_from_image
+from taichi_dem.analysis.walls import crop, parse_roi
 
 from ..render import VIEWS, render_run, viewer
 from ..render.frames import CLI_COLOR_MODES
+from .picture_args import add_picture_args, picture_kwargs
 
 
 def cli_render(argv=None) -> int:
-    """``taichi-dem render RUN.h5 [--frame K] [--view V] [--color C] [--width W] [--height H] --out F.png``.
+    """``taichi-dem render RUN.h5 [--frame K] [--view V] [--color C] [--width W] [--height H] --out F.png
+    [--overwrite] [--framing container|material] [--time-stamp] [--scale-bar] [--color-bar] [--annotate]``.
 
-    Returns the exit code: 0 on success, 2 on a usage error, a missing file or a bad frame index
-    (one line on stderr).
+    Returns the exit code: 0 on success, 2 on a usage error, a missing file, a bad frame index or an
+    existing ``--out`` without ``--overwrite`` (one line on stderr).
     """
     p = argparse.ArgumentParser(prog="taichi-dem render",
                                 description="Render one frame of a run file as a PNG with scale metadata.")
@@ -38,6 +42,8 @@ def cli_render(argv=None) -> int:
     p.add_argument("--width", type=int, default=1280, help="image width in pixels")
     p.add_argument("--height", type=int, default=720, help="image height in pixels")
     p.add_argument("--out", required=True, help="output PNG (a .json sidecar is written beside it)")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing --out (as `run` does)")
+    add_picture_args(p)
     try:
         args = p.parse_args(argv)
     except SystemExit as e:
@@ -45,8 +51,15 @@ def cli_render(argv=None) -> int:
     if args.width < 1 or args.height < 1:
         print(f"taichi-dem render: error: image size {args.width}x{args.height} must be positive", file=sys.stderr)
         return 2
+    if not os.path.isfile(args.run):   # the input first: the more useful of two errors
+        print(f"taichi-dem render: error: no such run file: {args.run}", file=sys.stderr)
+        return 2
+    if os.path.exists(args.out) and not args.overwrite:
+        print(f"taichi-dem render: error: {args.out} exists; pass --overwrite to replace it", file=sys.stderr)
+        return 2
     try:
-        image, meta = render_run(args.run, args.frame, args.view, args.color, args.out, args.width, args.height)
+        image, meta = render_run(args.run, args.frame, args.view, args.color, args.out, args.width, args.height,
+                                 **picture_kwargs(args))
     except (FileNotFoundError, IndexError, ValueError, KeyError, OSError) as e:
         msg = e.args[0] if isinstance(e, KeyError) and e.args else e
         print(f"taichi-dem render: error: {msg}", file=sys.stderr)
@@ -154,14 +167,29 @@ class _Parser(argparse.ArgumentParser):
         raise _ArgError(message)
 
 
-def _parse_bgr(text: str):
+def _parse_bgr(text: str, option: str = "--background"):
     try:
         vals = [float(t) for t in text.replace(";", ",").split(",")]
     except ValueError:
-        raise _ArgError(f"--background expects B,G,R numbers, got {text!r}") from None
+        raise _ArgError(f"{option} expects B,G,R numbers, got {text!r}") from None
     if len(vals) != 3 or not all(0 <= v <= 255 for v in vals):
-        raise _ArgError(f"--background expects three values 0-255 as B,G,R, got {text!r}")
+        raise _ArgError(f"{option} expects three values 0-255 as B,G,R, got {text!r}")
     return vals
+
+
+def _parse_numbers(text: str, option: str, count: int):
+    try:
+        vals = [float(t) for t in text.split(",")]
+    except ValueError:
+        vals = []
+    if len(vals) != count or not all(np.isfinite(vals)):
+        raise _ArgError(f"{option} expects {count} comma-separated numbers, got {text!r}")
+    return vals
+
+
+def _warn(prog: str, warnings) -> None:
+    for w in warnings:
+        print(f"{prog}: warning: {w}", file=sys.stderr)
 
 
 def _fail(prog: str, message: str) -> int:
@@ -170,71 +198,111 @@ def _fail(prog: str, message: str) -> int:
 
 
 def cli_profile(argv=None) -> int:
-    """``taichi-dem profile IMAGE.png [--scale M] [--x-range A B] [--background B,G,R] [--json]
-    [--csv F] [--overlay F]``. Prints a short summary, or with ``--json`` one JSON object (keys
-    x, z in metres with null where no material, angle_deg, ...) as the last stdout line.
-    Returns 0, or 2 with a one-line message on stderr for bad input."""
+    """``taichi-dem profile IMAGE [--roi x0,y0,x1,y1] [--scale M | --width-m W | --scale-points
+    u0,v0,u1,v1,D] [--x-range A B] [--background-color B,G,R] [--material-color B,G,R] [--json]
+    [--csv F] [--overlay F]``. Prints a short summary (the fitted angle with its standard error;
+    a heap's two flanks and their mean), or with ``--json`` one JSON object (keys x, z in metres
+    with null where no material, angle_deg, angle_err_deg, heap, warnings, ...) as the last
+    stdout line. Doubts go to stderr as ``warning:`` lines (exit 0). Returns 0, or 2 with a
+    one-line message on stderr for bad input or an image it cannot read a surface from."""
     prog = "taichi-dem profile"
     p = _Parser(prog=prog, description="Surface profile and slope angle of a bed from a side-view image")
     p.add_argument("image")
+    p.add_argument("--roi", default=None, help="analyse only the pixels x0,y0,x1,y1 (x right, y down)")
     p.add_argument("--scale", type=float, default=None, help="metres per pixel (default: image metadata)")
+    p.add_argument("--width-m", type=float, default=None,
+                   help="the image (or --roi: crop it to the container's inner walls) spans W metres")
+    p.add_argument("--scale-points", default=None, help="u0,v0,u1,v1,D: two pixels D metres apart")
     p.add_argument("--x-range", type=float, nargs=2, metavar=("A", "B"), default=None,
                    help="x range in metres for the mean slope angle")
-    p.add_argument("--background", default=None, help="background colour B,G,R (default: estimated)")
+    p.add_argument("--background-color", "--background", dest="background", default=None,
+                   help="background colour B,G,R (default: estimated from the top of the image)")
+    p.add_argument("--material-color", default=None,
+                   help="colour B,G,R of the material: a pixel is material when nearer to it than to the background")
     p.add_argument("--json", action="store_true", help="print one JSON object as the last line")
     p.add_argument("--csv", default=None, help="write the profile as CSV (x_m,z_m,slope)")
     p.add_argument("--overlay", default=None, help="write a PNG with the profile drawn on the image")
     try:
         a = p.parse_args(argv)
-        bg = _parse_bgr(a.background) if a.background else None
-        if a.scale is not None and not a.scale > 0:
-            raise _ArgError("--scale must be > 0")
-        res = profile_image(a.image, scale=a.scale, x_range=a.x_range, background=bg)
+        bg = _parse_bgr(a.background, "--background-color") if a.background else None
+        mat = _parse_bgr(a.material_color, "--material-color") if a.material_color else None
+        pts = _parse_numbers(a.scale_points, "--scale-points", 5) if a.scale_points else None
+        roi = None
+        if a.roi:
+            h, w = read_image(a.image).shape[:2]
+            roi = parse_roi(a.roi, w, h)
+        res = profile_image(a.image, scale=a.scale, x_range=a.x_range, background=bg, roi=roi,
+                            width_m=a.width_m, scale_points=pts, material=mat)
+        res["heap"] = heap_flanks(res["x"], res["z"]) if a.x_range is None else None
         if a.csv or a.overlay:
             write_profile_outputs(res, a.csv, a.overlay, res["image"])
-    except (_ArgError, ProfileError, OSError) as e:
+    except (_ArgError, ProfileError, OSError, ValueError) as e:
         return _fail(prog, str(e).splitlines()[0] if str(e) else type(e).__name__)
+    _warn(prog, res["warnings"])
     z = res["z"]
     n_ok = int(np.isfinite(z).sum())
+    heap = res["heap"]
     if a.json:
-        print(json.dumps(to_jsonable(res), separators=(",", ":")))
-    else:
-        print(f"{a.image}: {n_ok}/{len(z)} columns with material, "
-              f"{res['metres_per_pixel']:.4g} m/px ({res['scale_source']})")
-        print(f"surface z: {np.nanmin(z):.4g} .. {np.nanmax(z):.4g} m, mean {np.nanmean(z):.4g} m")
-        rng = "" if res["x_range"] is None else f" over x in [{res['x_range'][0]:.4g}, {res['x_range'][1]:.4g}] m"
-        print(f"mean slope angle: {res['angle_deg']:.2f} deg{rng} ({res['n_points']} points)")
-        if a.csv:
-            print(f"profile CSV: {a.csv}")
-        if a.overlay:
-            print(f"overlay PNG: {a.overlay}")
+        out = to_jsonable(res)
+        out["heap"] = None if heap is None else {k: heap[k] for k in (
+            "left_deg", "right_deg", "angle_deg", "left_err_deg", "right_err_deg", "angle_err_deg", "apex_x",
+            "apex_z")}
+        print(json.dumps(out, separators=(",", ":")))
+        return 0
+    print(f"{a.image}: {n_ok}/{len(z)} columns with material, "
+          f"{res['metres_per_pixel']:.4g} m/px ({res['scale_source']})")
+    print(f"surface z: {np.nanmin(z):.4g} .. {np.nanmax(z):.4g} m, mean {np.nanmean(z):.4g} m")
+    if heap is not None:
+        print(f"heap: left flank {heap['left_deg']:.2f} +- {heap['left_err_deg']:.2f} deg, right flank "
+              f"{heap['right_deg']:.2f} +- {heap['right_err_deg']:.2f} deg, mean {heap['angle_deg']:.2f} "
+              f"+- {heap['angle_err_deg']:.2f} deg (apex at x = {heap['apex_x']:.4g} m)")
+    rng = "" if res["x_range"] is None else f" over x in [{res['x_range'][0]:.4g}, {res['x_range'][1]:.4g}] m"
+    print(f"{'one line through both flanks' if heap else 'mean slope angle'}: {res['angle_deg']:.2f} "
+          f"+- {res['angle_err_deg']:.2f} deg{rng} ({res['n_points']} points)")
+    if a.csv:
+        print(f"profile CSV: {a.csv}")
+    if a.overlay:
+        print(f"overlay PNG: {a.overlay}")
     return 0
 
 
 def cli_rod_angle(argv=None) -> int:
-    """``taichi-dem rod-angle IMAGE.png [--aspect L/D] [--background B,G,R] [--json]``: mean angle of
-    the rods with the horizontal. ``--json`` prints one JSON object as the last stdout line
-    (mean_angle_deg, count, n_flagged, n_split, std_angle_deg, angles_deg, ...). Returns 0,
-    or 2 with a one-line message on stderr for bad input."""
+    """``taichi-dem rod-angle IMAGE [--aspect L/D] [--expected N] [--roi x0,y0,x1,y1]
+    [--background-color B,G,R] [--json]``: mean angle of the rods with the horizontal. ``--json``
+    prints one JSON object as the last stdout line (mean_angle_deg, mean_angle_err_deg, count,
+    expected, n_flagged, n_split, std_angle_deg, angles_deg, warnings, ...). Doubts (many rods in
+    unsplit blobs, a count off the expected one) go to stderr as ``warning:`` lines (exit 0).
+    Returns 0, or 2 with a one-line message on stderr for bad input."""
     prog = "taichi-dem rod-angle"
     p = _Parser(prog=prog, description="Mean angle of rods with the horizontal from an image")
     p.add_argument("image")
     p.add_argument("--aspect", type=float, default=None, help="rod L/D, when known")
-    p.add_argument("--background", default=None, help="background colour B,G,R (default: estimated)")
+    p.add_argument("--expected", type=int, default=None, help="number of rods in the picture, when known")
+    p.add_argument("--roi", default=None, help="analyse only the pixels x0,y0,x1,y1 (x right, y down)")
+    p.add_argument("--background-color", "--background", dest="background", default=None,
+                   help="background colour B,G,R (default: estimated from the borders)")
     p.add_argument("--json", action="store_true", help="print one JSON object as the last line")
     try:
         a = p.parse_args(argv)
-        bg = _parse_bgr(a.background) if a.background else None
-        img = read_image(a.image)
-        res = rod_angles_from_image(img, meta=read_meta(a.image), expected_aspect=a.aspect, background=bg)
-    except (_ArgError, ProfileError, OSError) as e:
+        bg = _parse_bgr(a.background, "--background-color") if a.background else None
+        if a.aspect is not None and not a.aspect >= 1:
+            raise _ArgError(f"--aspect must be >= 1 (L/D of a spherocylinder), got {a.aspect}")
+        if a.expected is not None and a.expected < 1:
+            raise _ArgError(f"--expected must be >= 1, got {a.expected}")
+        img, meta = read_image(a.image), read_meta(a.image)
+        if a.roi:
+            img, meta = crop(img, meta, parse_roi(a.roi, img.shape[1], img.shape[0]))
+        res = rod_angles_from_image(img, meta=meta, expected_aspect=a.aspect, background=bg, expected=a.expected)
+    except (_ArgError, ProfileError, OSError, ValueError) as e:
         return _fail(prog, str(e).splitlines()[0] if str(e) else type(e).__name__)
     res["image"] = a.image
+    _warn(prog, res["warnings"])
     if a.json:
         print(json.dumps(res, separators=(",", ":")))
     else:
-        print(f"{a.image}: {res['count']} rods ({res['n_split']} from split blobs), "
+        exp = "" if a.expected is None else f" of {a.expected} expected"
+        print(f"{a.image}: {res['count']} rods{exp} ({res['n_split']} from split blobs), "
               f"{res['n_flagged']} blobs of touching rods left out")
-        print(f"mean angle with the horizontal: {res['mean_angle_deg']:.2f} deg "
+        print(f"mean angle with the horizontal: {res['mean_angle_deg']:.2f} +- {res['mean_angle_err_deg']:.2f} deg "
               f"(std {res['std_angle_deg']:.2f} deg)")
     return 0

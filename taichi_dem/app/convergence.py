@@ -71,9 +71,12 @@ def allow_past_stability_limit(model: Model, dt: float | None = None) -> PastLim
 # ---------------------------------------------------------------------------------------------- scenes
 # per scene: preset for --quick (and without), observables, seeds of the ensemble, series period (s)
 SCENE_CONFIG = {
-    "impact": dict(quick_preset="quick", full_preset="quick",
-                   observables=("restitution_measured", "normal_restitution", "contact_duration", "max_overlap"),
-                   seeds=(0,), note="one sphere dropped from 0.2 m onto a plane (quick preset), deterministic"),
+    "impact": dict(quick_preset="oblique", full_preset="oblique",
+                   observables=("restitution_measured", "normal_restitution", "contact_duration", "max_overlap",
+                                "tangential_restitution", "spin_ratio"),
+                   seeds=(0,), note="one sphere launched at 1 m/s, 26.6 deg off the normal, onto a plane, sticking "
+                                    "(oblique preset: e = 1, mu = 1, k_t/k_n = 2/7; point-contact closed form "
+                                    "v_t'/v_t = 3/7, omega' R/v_t = 10/7), deterministic"),
     "bed": dict(quick_preset="quick", full_preset="peers", observables=("settled_bed_top", "kinetic_energy"),
                 seeds=(0, 1, 2), series_every=0.005,
                 note="reduced bed (quick preset: 384 spheres, 0.35 s pour + 0.1 s shake at Gamma 2), not the "
@@ -289,6 +292,16 @@ def format_table(report: dict) -> str:
 
 def plot(report: dict, path: str) -> str:
     """Log-log PNG of relative error against wall time, one panel per observable, a line per precision."""
+    import matplotlib.pyplot as plt
+
+    fig = figure(report)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def figure(report: dict):
+    """The Figure of :func:`plot`."""
     try:
         import matplotlib
         matplotlib.use("Agg")
@@ -296,6 +309,8 @@ def plot(report: dict, path: str) -> str:
     except ImportError as e:  # pragma: no cover - depends on the environment
         raise RuntimeError("the convergence plot needs matplotlib: pip install 'taichi-dem[plot]' "
                            f"(or pip install matplotlib); {e}") from None
+    from .plotting import tidy_log_axes
+
     obs = list(report["reference"]["values"])
     fig, axes = plt.subplots(1, len(obs), figsize=(4.2 * len(obs), 3.8), squeeze=False)
     for ax, o in zip(axes[0], obs):
@@ -312,6 +327,7 @@ def plot(report: dict, path: str) -> str:
                 ax.annotate(f"n={p[2]}", (p[0], p[1]), textcoords="offset points", xytext=(3, 3), fontsize=7)
         ax.set_xscale("log")
         ax.set_yscale("log")
+        tidy_log_axes(ax)
         ax.set_xlabel("wall time of the stepping (s)")
         ax.set_ylabel("relative error")
         ax.set_title(o, fontsize=9)
@@ -320,9 +336,7 @@ def plot(report: dict, path: str) -> str:
     fig.suptitle(f"{report['scene']} ({report['preset']}): error vs run time, reference n={report['reference']['n']} "
                  "f64", fontsize=10)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return fig
 
 
 def _json_clean(x):

@@ -108,9 +108,12 @@ class Simulation(PairContactsMixin, NeighbourListsMixin, PersistentStepMixin, Co
         # assertion in LLVM 15's SLP vectorizer inside Taichi 1.7.4 (f64).
         self.own_sums = not self.has_rods
         # fused steps save launches but multiply the compile time (4 steps: 2-3x for spheres, ~10x for
-        # rods): only where launches are what costs, i.e. large sphere scenes
+        # rods; the canister's coil and mesh walls: the 4-step kernel took over 8 min to compile on
+        # lavapipe, the 1-step one under 2): only where launches are what costs, i.e. sphere scenes
+        # with plane and cylinder walls
+        heavy_walls = bool(model.coils) or bool(model.meshes)
         self.steps_per_launch = int(steps_per_launch if steps_per_launch else
-                                    (1 if self.serial or self.has_rods else 4))
+                                    (1 if self.serial or self.has_rods or heavy_walls else 4))
         # CPU: many steps per launch, workers separated by barriers (persistent.py); the launch path
         # above stays for GPUs and as the fallback
         self.persistent = persistent_wanted(on_cpu, persistent)
@@ -230,6 +233,20 @@ class Simulation(PairContactsMixin, NeighbourListsMixin, PersistentStepMixin, Co
                 active = self.state.half_shaft[i] > 0.0
         return end, active
 
+    @ti.func
+    def step_velocities(self, i, b):
+        """Velocity and angular velocity that moved particle i over the last step, into buffer b: the
+        leapfrog's v_{n-1/2} and omega_{n-1/2} = I^-1 L_{n-1/2} (a rod's axis taken midway between the
+        step's two shafts). They drive the tangential springs (contact.py)."""
+        L = self.state.angmom[i]
+        wh = L * self.state.inv_i_perp[i]
+        if ti.static(self.has_rods):
+            if self.state.half_shaft[i] > 0.0:
+                ax = self.state.shaft[b, i] + self.state.shaft[1 - b, i]
+                if ax.dot(ax) > 0.0:
+                    wh = symmetric_top_omega(L, ax.normalized(), self.state.inv_i_perp[i], self.state.inv_i_axis[i])
+        return self.state.vhalf[i], wh
+
     @ti.kernel
     def _advance(self, nb: ti.template(), c: ti.i32, b: ti.i32, dt: float, step0: ti.i64, dt64: ti.f64,
                  t0: ti.f64, ksteps: ti.template()):
@@ -256,8 +273,10 @@ class Simulation(PairContactsMixin, NeighbourListsMixin, PersistentStepMixin, Co
     @ti.func
     def add_wall_forces(self, i, b, x, v, w, r, m, sp, off, wall_vel, t, dt, F, T):
         """F, T (force and torque on particle i) plus those of every wall it touches: planes and the
-        cylinder per shaft end, then coils and mesh walls; updates the wall springs ``wall_xi``."""
+        cylinder per shaft end, then coils and mesh walls; updates the wall springs ``wall_xi`` (driven by
+        the step's velocities, :meth:`step_velocities`)."""
         zero = ti.Vector([0.0, 0.0, 0.0])
+        vh, wh = self.step_velocities(i, b)
         for e in ti.static(range(self.n_ends)):
             end, active = self.shaft_end(i, b, x, e)
             if active:
@@ -266,16 +285,19 @@ class Simulation(PairContactsMixin, NeighbourListsMixin, PersistentStepMixin, Co
                     slot = wi * ti.static(self.n_ends) + e
                     if gap < 1.05 * r:
                         vw = zero
+                        vw_step = zero
                         if moves:
                             vw = wall_vel
-                        f, tq = self.wall_contact(i, slot, end, x, v, w, r, m, sp, n_, gap, vw, dt)
+                            vw_step = self.container_phase(t - 0.5 * dt)[1]
+                        f, tq = self.wall_contact(i, slot, end, x, v, w, vh, wh, r, m, sp, n_, gap, vw,
+                                                  vw_step, dt)
                         F += f
                         T += tq
                     elif gap < 2.0 * r:
                         # leaving: a contact that ended cannot have moved a radius in one step
                         self.wall_xi[i, slot] = zero
         if ti.static(self.has_coils or self.has_meshes):   # spheres only (Model.validate)
-            f, tq = self.canister_wall_forces(i, x, v, w, r, m, sp, t, dt)
+            f, tq = self.canister_wall_forces(i, x, v, w, vh, wh, r, m, sp, t, dt)
             F += f
             T += tq
         return F, T

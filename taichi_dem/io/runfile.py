@@ -236,12 +236,16 @@ class OpenForWriteWarning(UserWarning):
 def open_run(path: str) -> h5py.File:
     """Open a run file read-only, also one left "open for writing" by a killed run: by SWMR read,
     else through a private copy with that mark cleared (the file itself is not touched); such a file
-    is reported by an :class:`OpenForWriteWarning`."""
+    is reported by an :class:`OpenForWriteWarning`. An OSError names ``path``, never the private copy."""
     try:
         return h5py.File(path, "r")
-    except OSError:
+    except FileNotFoundError:
+        raise
+    except OSError as e:
+        if not h5py.is_hdf5(path):
+            raise OSError(f"{path} is not an HDF5 file (run files are written by `taichi-dem run`)") from None
         if not is_marked_open(path):
-            raise
+            raise OSError(f"{path}: {e}") from None
     warnings.warn(f"{path} is marked open for writing (by a run still writing it, or one killed): other tools refuse "
                   f"it; after the run, 'taichi-dem repair {path}' clears the mark", OpenForWriteWarning, stacklevel=2)
     try:
@@ -256,6 +260,8 @@ def open_run(path: str) -> h5py.File:
         shutil.copyfile(path, tmp)
         clear_open_mark(tmp)
         return h5py.File(tmp, "r")   # the open file outlives its name (POSIX)
+    except OSError as e:
+        raise OSError(f"{path}: {str(e).replace(tmp, path)}") from None
     finally:
         os.unlink(tmp)
 

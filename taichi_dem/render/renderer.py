@@ -188,7 +188,7 @@ class Renderer:
 
     def render(self, positions, orientations, radius, half_shaft=None, colors_bgr=None, view: str = "side",
                bounds=None, container: dict | None = None, alive=None, background_bgr=(255, 255, 255),
-               outline: bool = True, line_bgr=LINE_BGR):
+               outline: bool = True, line_bgr=LINE_BGR, reserve_px=(0, 0)):
         """Render one frame; returns (image (H, W, 3) uint8 BGR, meta dict).
 
         positions (N, 3) m; orientations (N, 4) quaternions (w, x, y, z), body z = shaft, or None;
@@ -196,7 +196,9 @@ class Renderer:
         (one colour for all); bounds [xmin, xmax, ymin, ymax, zmin, zmax] m to frame (default: the
         particles and the container, plus 5 %); container: see
         :func:`taichi_dem.render.framing.container_segments`; alive (N,) bool or None (all).
-        ``meta`` follows :mod:`analysis.imagemeta` (pass it to ``write_png``).
+        ``meta`` follows :mod:`analysis.imagemeta` (pass it to ``write_png``). reserve_px: (right,
+        bottom) pixels left out of the framing (for annotations, :mod:`taichi_dem.render.annotate`):
+        ``bounds`` is fitted into the rest, the image's upper left part.
         """
         if view not in VIEWS:
             raise ValueError(f"view {view!r} is not one of {', '.join(VIEWS)}")
@@ -209,7 +211,8 @@ class Renderer:
         rows = np.arange(n_all) if alive is None else np.flatnonzero(np.asarray(alive, dtype=bool))
         if bounds is None:
             bounds = world_bounds(positions[rows], axes[rows], radius[rows], half_shaft[rows], container)
-        meta = framing(view, bounds, self.width, self.height)
+        right, bottom = (int(x) for x in reserve_px)
+        meta = framing(view, bounds, max(1, self.width - right), max(1, self.height - bottom))
         s = meta["metres_per_pixel"]
         if colors_bgr is None:
             colors = np.broadcast_to(np.array(DEFAULT_PARTICLE_BGR, dtype=np.float32), (n_all, 3))
@@ -246,11 +249,14 @@ class Renderer:
         image = self._image.to_numpy()
 
         segs = container_segments(container, view)
+        thickness = max(1, int(round(min(self.width, self.height) / 720)))
         if len(segs):
             seg_px = to_camera_pixels(segs.reshape(-1, 3), meta).reshape(-1, 2, 3)
             seg_px[..., 2] -= depth_offset
-            thickness = max(1, int(round(min(self.width, self.height) / 720)))
             draw_segments(image, self.depth(), seg_px, np.array(line_bgr, dtype=np.uint8), thickness)
+            # where the container's lines lie in the image, for the analyses (analysis.imagemeta)
+            meta.update(walls_px=_segments_2d(seg_px), wall_bgr=[int(c) for c in line_bgr],
+                        wall_thickness_px=int(thickness))
         meta.update(background_bgr=[int(c) for c in background_bgr], bounds=[float(b) for b in bounds],
                     n_drawn=int(n))
         return image, meta
@@ -272,6 +278,17 @@ class Renderer:
         return out
 
 
+def _segments_2d(seg_px) -> list:
+    """Image segments [[u0, v0, u1, v1], ...] (pixel centres, 0.1 px) of 3-D camera-pixel segments
+    (K, 2, 3), without repeats and those that project to a point (a ring seen edge-on is one line)."""
+    uv = np.round(np.asarray(seg_px)[:, :, :2] * 10.0) / 10.0
+    a, b = uv[:, 0], uv[:, 1]
+    swap = (a[:, 0] > b[:, 0]) | ((a[:, 0] == b[:, 0]) & (a[:, 1] > b[:, 1]))
+    flat = np.where(swap[:, None], np.hstack([b, a]), np.hstack([a, b]))
+    flat = np.unique(flat[(flat[:, 0] != flat[:, 2]) | (flat[:, 1] != flat[:, 3])], axis=0)
+    return flat.tolist()
+
+
 _RENDERERS: dict = {}
 
 
@@ -288,12 +305,13 @@ def get_renderer(width: int = 1280, height: int = 720) -> Renderer:
 
 def render_frame(positions, orientations, radius, half_shaft=None, colors_bgr=None, view: str = "side",
                  width: int = 1280, height: int = 720, bounds=None, container: dict | None = None,
-                 alive=None, background_bgr=(255, 255, 255), outline: bool = True):
+                 alive=None, background_bgr=(255, 255, 255), outline: bool = True, reserve_px=(0, 0)):
     """Render one frame with a shared :class:`Renderer`; returns (image (H, W, 3) uint8 BGR, meta).
 
     See :meth:`Renderer.render` for the arguments. Initialises Taichi (CPU, f32) if nothing has.
     """
     return get_renderer(width, height).render(positions, orientations, radius, half_shaft, colors_bgr,
                                               view=view, bounds=bounds, container=container, alive=alive,
-                                              background_bgr=background_bgr, outline=outline)
+                                              background_bgr=background_bgr, outline=outline,
+                                              reserve_px=reserve_px)
 
