@@ -131,16 +131,21 @@ def cli_view(argv=None) -> int:
             live = None
             if not os.path.isfile(args.run):
                 raise ParameterError(f"no such run file: {args.run}")
-            source = viewer.RunFrames(args.run)
     except SystemExit as e:
         return int(e.code or 0)
     except (_ArgError, ParameterError, ValueError, OSError, KeyError) as e:
         print(f"taichi-dem view: error: {e.args[0] if e.args else e}", file=sys.stderr)
         return 2
-    reason = viewer.display_problem()
+    reason = viewer.display_problem()      # before the run file is read: no display, no reading
     if reason:
         print(f"{viewer.NEEDS} ({reason})", file=sys.stderr)
         return 2
+    if not live:
+        try:
+            source = viewer.RunFrames(args.run)
+        except (ValueError, OSError, KeyError) as e:
+            print(f"taichi-dem view: error: {e.args[0] if e.args else e}", file=sys.stderr)
+            return 2
     title = f"taichi-dem view {args.live if live else os.path.basename(args.run)}"
     try:
         window = viewer.open_window(title, args.width, args.height, args.arch)
