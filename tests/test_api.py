@@ -71,7 +71,8 @@ def test_removed_particle_exerts_no_force_next_step(threads):
     """Two spheres resting in a column on the floor; the upper one (index 0: the owner of the pair) is
     removed. The lower one's next step changes its leapfrog velocity by exactly dt F / m with F the
     floor's force and gravity, no pair force (a stale pair result would add the upper one's weight),
-    and forces() predicts that change."""
+    and forces() predicts that change. remove() does not rebuild the lists: the pair is still listed,
+    and this fails when the engine's pair pass leaves a dead owner's last result to be gathered."""
     pos = [[0.0, 0.0, 3 * R], [0.0, 0.0, R]]
     sim = td.Simulation(_model(pos), threads=threads)
     sim.run(0.3)

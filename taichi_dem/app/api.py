@@ -241,15 +241,15 @@ class Simulation:
         return self
 
     def remove(self, indices) -> "Simulation":
-        """Take particles out: not alive from now on (they stay in the arrays, ``alive`` False), and the
-        neighbour lists rebuilt at once, so that no neighbour feels a force from them in the next step."""
+        """Take particles out: not alive from now on (they stay in the arrays, ``alive`` False). No
+        neighbour feels a force from them in the next step: the engine marks the pairs of a particle
+        taken out since the last rebuild untouched every step (as for a sink), so no rebuild is needed."""
         idx = np.atleast_1d(np.asarray(indices, int))
         if idx.size and (idx.min() < 0 or idx.max() >= self.n):
             raise ParameterError(f"remove: indices must be in 0..{self.n - 1}")
         alive = self.engine.state.alive.to_numpy()
         alive[idx] = 0
         self.engine.state.alive.from_numpy(alive.astype(np.int32))
-        self.engine.rebuild()
         if self._recorder is not None:
             self._recorder._record_left()
         return self
