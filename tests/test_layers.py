@@ -32,10 +32,14 @@ def _module_name(path: pathlib.Path, root: pathlib.Path = ROOT) -> str:
 
 
 def _part(module: str) -> str:
-    """The layer a module belongs to: taichi_dem.<layer>, scenes, analysis or taichi_dem itself."""
+    """The layer a module belongs to: taichi_dem.<layer>, scenes, analysis or taichi_dem itself. The
+    folders scenes/ and analysis/ are installed as taichi_dem.scenes and taichi_dem.analysis: either
+    name is the same part."""
     bits = module.split(".")
     if bits[0] == "taichi_dem" and len(bits) > 1 and bits[1] in LAYERS:
         return ".".join(bits[:2])
+    if bits[0] == "taichi_dem" and len(bits) > 1 and bits[1] in ("scenes", "analysis"):
+        return bits[1]
     return bits[0]
 
 
