@@ -34,7 +34,7 @@ def main(argv=None) -> int:
 
     import h5py
 
-    import scenes
+    from taichi_dem import scenes
     from taichi_dem.engine import runtime
     from taichi_dem.io.checkpoint import restore_checkpoint, save_checkpoint
 

@@ -37,7 +37,7 @@ def silhouette(pos, rad, x):
 
 def povray_scene(angle_deg, seed, width, height, base_radius=0.015, radius=0.00045):
     """(POV-Ray scene text, truth dict) of a bead heap; world x right, y away, z up (metres)."""
-    from analysis.synthetic import packed_cone
+    from taichi_dem.analysis.synthetic import packed_cone
     pos, rad = packed_cone(angle_deg=angle_deg, base_radius=base_radius, radius=radius, jitter=0.3, seed=seed)
     span_x = 2.6 * base_radius
     s = span_x / width

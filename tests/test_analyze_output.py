@@ -81,7 +81,7 @@ def test_series_plot_y_label_has_the_unit():
 
 
 def test_phase_diagram_ticks_do_not_overlap():
-    from analysis.energy import phase_diagram_points
+    from taichi_dem.analysis.energy import phase_diagram_points
 
     # two seeds of the quick preset: the points lie within a decade (matplotlib then labels minor ticks)
     pts = phase_diagram_points([3.56e-4, 3.9e-4], 0.0081, 0.023, 2500.0, vor=[0.15, 0.16],

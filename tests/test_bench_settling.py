@@ -8,7 +8,7 @@ import sys
 import numpy as np
 import pytest
 
-from analysis.settling import free_fall_fraction, landing_time
+from taichi_dem.analysis.settling import free_fall_fraction, landing_time
 
 
 def test_free_fall_fraction_hand_values():
@@ -32,7 +32,7 @@ def test_short_bench_warns_and_flags_its_json():
 
 
 def test_the_fraction_falls_to_zero_when_the_quick_bed_has_landed(ti_f32):
-    import scenes
+    from taichi_dem import scenes
     from taichi_dem.engine import Simulation
 
     scene = scenes.get("bed")

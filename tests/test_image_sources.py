@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from analysis.heap import flank_angles
+from taichi_dem.analysis.heap import flank_angles
 from taichi_dem.app.commands import cli_profile, cli_rod_angle
 from tests import foreign_images as F
 
@@ -58,7 +58,7 @@ def test_matplotlib_rods_count_and_mean(seed, tmp_path, capsys):
 
 
 def _render(tmp_path, name, **kw):
-    from analysis.imagemeta import write_png
+    from taichi_dem.analysis.imagemeta import write_png
     from taichi_dem.render import render_frame
     img, meta = render_frame(width=640, height=480, **kw)
     path = str(tmp_path / name)

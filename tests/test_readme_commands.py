@@ -1,6 +1,7 @@
 """The README's quick start and command-line block, as a newcomer types them, twice in a row in a fresh
 folder: exit 0 wherever the files a line names exist (exit 2 and one line where they cannot: runs of
-other scenes, a photograph, no display), and every --json output is one JSON object (json.loads(stdout)).
+other scenes, a photograph, no display; the case file of `run --config` is written first, as
+docs/config.md shows), and every --json output is one JSON object (json.loads(stdout)).
 
 The heavy lines run on small inputs (SMALLER: the quick start's bed 0.05 s, the peers' 11 232-sphere
 bed becomes the quick bed for 0.03 s, the rod sequence 0.04 s, bench and convergence few steps);
@@ -30,8 +31,17 @@ SMALLER = {   # README text -> what the test runs instead
     "convergence impact [--json] [--out PNG]": "convergence impact --ns 10,20 --precisions f64 --json "
                                                "--out conv.png",
 }
-WRITERS = ("run", "render", "analyze", "convergence")   # the commands that write files
+WRITERS = ("run", "render", "analyze", "convergence", "export", "repair")   # the commands that write files
 NO_INPUT = (" rp1.h5", " s0.h5", " photo.jpg", "taichi-dem view ")   # a newcomer lacks these: exit 2
+# the case file of `run --config case.toml`, as a newcomer writes it after docs/config.md (a preset, so
+# that its runs are named apart from `run impact`'s: runs/impact-quick.h5, then -2)
+CASE_TOML = """scene = "impact"
+preset = "quick"
+seed = 3
+
+[set]
+restitution = 0.8
+"""
 
 
 def readme_commands():
@@ -60,9 +70,9 @@ def test_the_block_is_what_the_test_runs():
 
 
 def simulates(cmd: str) -> bool:
-    """Whether a line steps or builds a scene (or reads a file one wrote): the slow part."""
-    return cmd.split()[1] in ("run", "render", "bench", "convergence", "profile", "rod-angle") \
-        or (cmd.split()[1] == "analyze" and not any(s in cmd for s in NO_INPUT))
+    """Whether a line steps or builds a scene (or reads a run file one wrote): the slow part."""
+    reads_a_run = ".h5" in cmd and not any(s in cmd for s in NO_INPUT)
+    return cmd.split()[1] in ("run", "render", "bench", "convergence", "profile", "rod-angle") or reads_a_run
 
 
 def run_line(cmd: str, cwd, attempt: int = 1):
@@ -94,6 +104,7 @@ def test_readme_lines_that_simulate_nothing(tmp_path):
 
 @pytest.mark.slow
 def test_readme_block_runs_twice(tmp_path):
+    (tmp_path / "case.toml").write_text(CASE_TOML)
     for attempt in (1, 2):
         for cmd in readme_commands():
             if attempt == 2 and cmd.split()[1] not in WRITERS:
@@ -101,4 +112,6 @@ def test_readme_block_runs_twice(tmp_path):
             run_line(cmd, tmp_path, attempt)
     # the second pass wrote beside the first: nothing replaced that was not asked to be
     assert (tmp_path / "runs" / "impact.h5").exists() and (tmp_path / "runs" / "impact-2.h5").exists()
+    assert (tmp_path / "runs" / "impact-quick-2.h5").exists()          # run --config case.toml, twice
+    assert (tmp_path / "runs" / "bed.xdmf").exists()
     assert (tmp_path / "renders" / "rods_box-quick-2" / "frame_00002.png").exists()

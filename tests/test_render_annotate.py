@@ -9,7 +9,7 @@ import h5py
 import numpy as np
 import pytest
 
-from analysis.imagemeta import read_meta, world_to_pixel
+from taichi_dem.analysis.imagemeta import read_meta, world_to_pixel
 
 BG = np.array((255, 255, 255), np.uint8)
 WALL = np.array((70, 70, 70), np.uint8)
@@ -189,9 +189,9 @@ def test_the_analyses_paint_the_annotations_over(run, tmp_path):
     """analysis.walls.remove_walls (what profile and rod-angle call first) leaves nothing of the
     annotations for a segmentation to take as material; the profile of an annotated render still finds
     the heap's top (16 mm) and width (55.5 mm)."""
-    from analysis.imagemeta import read_meta
-    from analysis.profile import profile_image
-    from analysis.walls import remove_walls
+    from taichi_dem.analysis.imagemeta import read_meta
+    from taichi_dem.analysis.profile import profile_image
+    from taichi_dem.analysis.walls import remove_walls
     from taichi_dem.render import render_run
 
     png = str(tmp_path / "a.png")

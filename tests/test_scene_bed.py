@@ -24,7 +24,7 @@ def test_kinetic_energy_at_0_1s_is_taken_at_0_1s(ti_f32, tmp_path):
     same model 10 000 steps of 1e-5 s by hand."""
     import h5py
 
-    import scenes
+    from taichi_dem import scenes
     from taichi_dem.engine import Simulation
 
     over = {"settle_time": 0.09, "shake_time": 0.02}

@@ -50,7 +50,7 @@ def _read(path: str):
 
 def _window_means(path: str, series: dict, window) -> dict:
     """{name: mean over the window} of every series of a run; ValueError names the run."""
-    from analysis.series import window_mean
+    from taichi_dem.analysis.series import window_mean
 
     t0, t1 = window
     if len(series.get("time", ())) == 0:
@@ -129,7 +129,7 @@ def analyze_run(path: str, json_only: bool = False, plots: bool = True, window=N
 def phase_diagram(paths, out_png: str, json_only: bool = False) -> int:
     """The phase diagram of thesis Fig 3.13 from finished ``rods_periodic`` runs: one point per run at
     (peak E_K / U_R, peak E_K / U_V), coloured by its Vertical Ordering Ratio, labelled by preset."""
-    from analysis.energy import phase_diagram_points
+    from taichi_dem.analysis.energy import phase_diagram_points
 
     rows = []
     for path in paths:
@@ -205,7 +205,7 @@ def ensemble(paths, window, json_only: bool = False) -> int:
     """Repeated runs of one configuration (different seeds): each run's mean of every series over the
     window t0 < t <= t1 and, per series, the ensemble mean, sample standard deviation and standard error
     (``analysis.series.ensemble_summary``). Runs of different scenes or configurations are refused."""
-    from analysis.series import ensemble_summary
+    from taichi_dem.analysis.series import ensemble_summary
 
     runs = []
     try:
@@ -261,7 +261,7 @@ def phase_figure(pts):
     regime boundaries at 1, round tick labels only; returns the matplotlib Figure."""
     import matplotlib
     matplotlib.use("Agg")
-    from analysis.energy import plot_phase_diagram
+    from taichi_dem.analysis.energy import plot_phase_diagram
 
     ax = plot_phase_diagram(pts, path=None)
     ax.set_title("rods_periodic: phase diagram (thesis Fig 3.13)")

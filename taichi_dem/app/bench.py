@@ -15,7 +15,7 @@ import time
 
 import numpy as np
 
-from analysis.settling import free_fall_fraction, landing_time
+from taichi_dem.analysis.settling import free_fall_fraction, landing_time
 
 from ..engine import runtime
 from .registry import as_registry

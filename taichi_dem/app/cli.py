@@ -40,7 +40,32 @@ def cmd_list(args, scenes) -> int:
     return 0
 
 
+def show_run_config(args) -> int:
+    from ..io import open_run
+    from .runconfig import dump_config, run_config_of
+
+    if not args.config:
+        raise ParameterError(f"show {args.scene}: a run file; add --config to print the TOML that reruns it")
+    try:
+        with open_run(args.scene) as f:
+            attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
+    except OSError as e:
+        raise ParameterError(f"{args.scene}: cannot open as a run file ({str(e).splitlines()[0]})") from None
+    if "scene" not in attrs:
+        raise ParameterError(f"{args.scene}: not a taichi-dem run file (no scene attribute)")
+    cfg = run_config_of(attrs)
+    if args.json:
+        print(json.dumps(cfg))
+    else:
+        print(dump_config(cfg, f"{args.scene}: rerun with  taichi-dem run --config THIS.toml --out NEW.h5"), end="")
+    return 0
+
+
 def cmd_show(args, scenes) -> int:
+    if os.path.isfile(args.scene) or args.scene.endswith((".h5", ".hdf5")):
+        return show_run_config(args)
+    if args.config:
+        raise ParameterError("--config prints the definition of a run: give a run file (show RUN.h5 --config)")
     sc = scenes.get(args.scene)
     rows = describe(sc.params)
     if args.json:
@@ -76,6 +101,12 @@ def fresh_default_out(scene: str, preset: str | None, overwrite: bool = False) -
 def cmd_run(args, scenes) -> int:
     from .runner import RunComplete, run_scene
 
+    if args.config is not None:
+        from .runconfig import apply_config, load_config
+
+        if args.resume is not None:
+            raise ParameterError("--resume takes the run's definition from the run file; give no --config")
+        apply_config(args, load_config(args.config), vars(build_parser().parse_args(["run"])))
     overrides = parse_set(args.set)
     _check_backend(args)
     if args.resume is None and args.scene is None:
@@ -181,7 +212,7 @@ def cmd_bench(args, scenes) -> int:
 
 
 def cmd_ibbm(args, scenes=None) -> int:
-    from analysis.ibbm import ibbm_summary
+    from taichi_dem.analysis.ibbm import ibbm_summary
 
     if not (math.isfinite(args.gamma) and args.gamma >= 0):
         raise ParameterError(f"--gamma {args.gamma!r} must be a finite peak acceleration >= 0 (in g)")
@@ -215,6 +246,95 @@ def cmd_analyze(args, scenes=None) -> int:
     return analyze_run(args.run[0], json_only=args.json, plots=not args.no_plots, window=args.window)
 
 
+def cmd_export(args, scenes=None) -> int:
+    import h5py
+
+    from ..io import open_run
+    from ..io.xdmf import write_xdmf
+
+    if not args.xdmf:
+        raise ParameterError("export: say what to write (--xdmf)")
+    if not os.path.isfile(args.run):
+        raise ParameterError(f"{args.run}: no such run file")
+    if not h5py.is_hdf5(args.run):
+        raise ParameterError(f"{args.run}: not an HDF5 file")
+    try:
+        f = open_run(args.run)
+    except OSError as e:
+        raise ParameterError(f"{args.run}: cannot open as a run file ({e})") from None
+    with f:
+        if "frames" not in f or "particles" not in f:
+            raise ParameterError(f"{args.run}: not a taichi-dem run file (no /frames, /particles)")
+        outline = None
+        if "walls" not in f:           # a file from before /walls: the renderer's outline of the container
+            from ..render.framing import container_segments
+
+            c = f.attrs.get("container")
+            outline = container_segments(json.loads(c) if c else None)
+        path, n = write_xdmf(f, args.run, args.out, outline=outline)
+    if args.json:
+        print(json.dumps(dict(xdmf=path, frames=n, run=args.run)))
+    else:
+        print(f"wrote {path}: {n} frames of {args.run} (open it in ParaView with the XDMF Reader)")
+    return 0
+
+
+def cmd_repair(args, scenes=None) -> int:
+    import h5py
+
+    from ..io import repair
+    from ..io.xdmf import write_xdmf
+
+    if not os.path.isfile(args.run):
+        raise ParameterError(f"{args.run}: no such run file")
+    if not h5py.is_hdf5(args.run):
+        raise ParameterError(f"{args.run}: not an HDF5 file")
+    try:
+        r = repair(args.run)
+        with h5py.File(args.run, "r") as f:
+            if "frames" not in f or "particles" not in f:
+                raise ParameterError(f"{args.run}: not a taichi-dem run file (no /frames, /particles)")
+            r["xdmf"] = write_xdmf(f, args.run)[0]
+    except OSError as e:
+        raise ParameterError(f"{args.run}: cannot repair ({str(e).splitlines()[0]})") from None
+    r["run"] = args.run
+    if args.json:
+        print(json.dumps(r))
+        return 0
+    kept = f"kept {r['frames']} frames"
+    if r["time"]:
+        kept += f" (t = {r['time'][0]:.6g} to {r['time'][1]:.6g} s)"
+    if r["dropped_frames"]:
+        kept += f", dropped {r['dropped_frames']} unfinished"
+    ck = r["checkpoint"]
+    series = f"{r['series_rows']} series rows"
+    if r["dropped_series_rows"]:
+        series += f" (dropped {r['dropped_series_rows']} unfinished)"
+    mark = "cleared the open-for-write mark" if r["cleared"] else "was not marked open for writing"
+    ckpt = f"t = {ck['time']:.6g} s" if ck else "none"
+    print(f"{args.run}: {mark}; {kept}; {series}; newest checkpoint {ckpt}; wrote {r['xdmf']}")
+    return 0
+
+
+def _one_line_warnings():
+    """A run file marked open for writing is reported in one line, ``taichi-dem: note: ...``."""
+    import warnings
+
+    from ..io import OpenForWriteWarning
+
+    shown = warnings.showwarning
+    if getattr(shown, "one_line", False):
+        return
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        if issubclass(category, OpenForWriteWarning):
+            print(f"taichi-dem: note: {message}", file=sys.stderr)
+        else:
+            shown(message, category, filename, lineno, file, line)
+    show.one_line = True
+    warnings.showwarning = show
+
+
 def _delegate(module: str, func: str):
     def run(argv) -> int:
         import importlib
@@ -237,11 +357,17 @@ def build_parser() -> argparse.ArgumentParser:
                                 "(after Ramaioli 2008). Run 'taichi-dem COMMAND -h' for a command's options.")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
     sub.add_parser("list", help="list the scenes")
-    s = sub.add_parser("show", help="every parameter of a scene with unit, default and range")
-    s.add_argument("scene")
+    s = sub.add_parser("show", help="every parameter of a scene with unit, default and range; "
+                       "of a run file with --config: the TOML that reruns it")
+    s.add_argument("scene", help="scene name, or a run file (with --config)")
+    s.add_argument("--config", action="store_true", help="with a run file: print its definition as a case file "
+                   "for 'run --config'")
     s.add_argument("--json", action="store_true")
     r = sub.add_parser("run", help="run a scene headless, writing an HDF5 run file")
     r.add_argument("scene", nargs="?", default=None, help="scene name (not with --resume)")
+    r.add_argument("--config", default=None, metavar="CASE.toml",
+                   help="take scene, preset, [set] values, duration and output options from a TOML file "
+                        "(flags given here win; docs/config.md)")
     r.add_argument("--resume", default=None, metavar="RUN.h5",
                    help="continue this run file from its last checkpoint (by default to its original end; "
                         "--duration S: for S more seconds)")
@@ -297,6 +423,15 @@ def build_parser() -> argparse.ArgumentParser:
                    "in one plot (thesis Fig 5.11)")
     a.add_argument("--json", action="store_true")
     a.add_argument("--no-plots", action="store_true")
+    rp = sub.add_parser("repair", help="make a run file left by a killed run open in every tool (h5py, h5dump, "
+                        "ParaView): clear its open-for-write mark, drop unfinished frames")
+    rp.add_argument("run", help="HDF5 run file (of a run no longer running)")
+    rp.add_argument("--json", action="store_true")
+    e = sub.add_parser("export", help="files other tools read: the XDMF sidecar of a run file (ParaView, VisIt)")
+    e.add_argument("run", help="HDF5 run file")
+    e.add_argument("--xdmf", action="store_true", help="write RUN.xdmf beside RUN.h5, pointing into its datasets")
+    e.add_argument("--out", default=None, help="the sidecar's path (default: RUN.xdmf beside the run file)")
+    e.add_argument("--json", action="store_true")
     for name, (_, _, help_) in DELEGATED.items():
         sub.add_parser(name, help=help_, add_help=False)
     return p
@@ -306,6 +441,7 @@ def main(argv=None, registry=None) -> int:
     """Run the command line ``argv`` (default ``sys.argv[1:]``); returns the exit code. ``registry``: the
     scenes to offer (a mapping name -> scene, default the installed ones, :mod:`.registry`)."""
     argv = sys.argv[1:] if argv is None else list(argv)
+    _one_line_warnings()
     if argv and argv[0] in DELEGATED:
         mod, func, _ = DELEGATED[argv[0]]
         return _delegate(mod, func)(argv[1:])
@@ -318,7 +454,8 @@ def main(argv=None, registry=None) -> int:
         p.print_help()
         return 0
     handler = {"list": cmd_list, "show": cmd_show, "run": cmd_run, "bench": cmd_bench, "ibbm": cmd_ibbm,
-               "analyze": cmd_analyze}[args.command]
+               "analyze": cmd_analyze, "export": cmd_export,
+               "repair": cmd_repair}[args.command]
     try:
         scenes = None
         if args.command in ("list", "show", "run", "bench"):
