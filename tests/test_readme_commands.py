@@ -28,6 +28,7 @@ SMALLER = {   # README text -> what the test runs instead
     "rod-angle IMAGE.png [--expected 64] [--json]": "rod-angle renders/rods_box-quick/frame_00002.png "
                                                     "--expected 64 --json",
     "bench [--settle N] [--shake N] [--json]": "bench --settle 200 --shake 200 --json",
+    "bench --n 100000 --steps 500": "bench --n 216 --steps 20 --warmup 50",
     "convergence impact [--json] [--out PNG]": "convergence impact --ns 10,20 --precisions f64 --json "
                                                "--out conv.png",
 }
