@@ -1,6 +1,5 @@
 """`bench --n N`: a packed bed of N spheres, in contact from the first steps (a falling lattice touches
 nothing and costs a fraction of a packed bed's step: its rate would be no benchmark)."""
-import json
 import os
 import subprocess
 import sys

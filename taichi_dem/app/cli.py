@@ -246,18 +246,23 @@ def cmd_analyze(args, scenes=None) -> int:
     return analyze_run(args.run[0], json_only=args.json, plots=not args.no_plots, window=args.window)
 
 
-def cmd_export(args, scenes=None) -> int:
+def _require_hdf5(path: str) -> None:
+    """An existing HDF5 file, or ParameterError in one line."""
     import h5py
 
+    if not os.path.isfile(path):
+        raise ParameterError(f"{path}: no such run file")
+    if not h5py.is_hdf5(path):
+        raise ParameterError(f"{path}: not an HDF5 file")
+
+
+def cmd_export(args, scenes=None) -> int:
     from ..io import open_run
     from ..io.xdmf import write_xdmf
 
     if not args.xdmf:
         raise ParameterError("export: say what to write (--xdmf)")
-    if not os.path.isfile(args.run):
-        raise ParameterError(f"{args.run}: no such run file")
-    if not h5py.is_hdf5(args.run):
-        raise ParameterError(f"{args.run}: not an HDF5 file")
+    _require_hdf5(args.run)
     try:
         f = open_run(args.run)
     except OSError as e:
@@ -285,10 +290,7 @@ def cmd_repair(args, scenes=None) -> int:
     from ..io import repair
     from ..io.xdmf import write_xdmf
 
-    if not os.path.isfile(args.run):
-        raise ParameterError(f"{args.run}: no such run file")
-    if not h5py.is_hdf5(args.run):
-        raise ParameterError(f"{args.run}: not an HDF5 file")
+    _require_hdf5(args.run)
     try:
         r = repair(args.run)
         with h5py.File(args.run, "r") as f:
