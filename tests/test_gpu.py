@@ -7,32 +7,20 @@ Not yet run on a CUDA device (none has been lent to the project): see docs/gpu.m
 """
 from __future__ import annotations
 
-import functools
 import json
 import subprocess
 import sys
 
 import pytest
 
-from test_vulkan import ROOT, _assert_close, _run
+from test_vulkan import ROOT, _assert_close, _run, backend_missing
 
 pytestmark = pytest.mark.gpu
 
 
-@functools.lru_cache(maxsize=None)
-def _cuda_missing() -> str | None:
-    code = ("import sys, taichi as ti; ti.init(arch=ti.cuda, log_level=ti.ERROR); "
-            "sys.exit(0 if ti.lang.impl.current_cfg().arch == ti.cuda else 3)")
-    try:
-        r = subprocess.run([sys.executable, "-c", code], capture_output=True, timeout=300)
-    except subprocess.TimeoutExpired:
-        return "CUDA initialisation took over 300 s"
-    return None if r.returncode == 0 else "no CUDA device here"
-
-
 @pytest.fixture(scope="module")
 def cuda():
-    reason = _cuda_missing()
+    reason = backend_missing("cuda", "", timeout=300)
     if reason:
         pytest.skip(reason)
 

@@ -29,16 +29,19 @@ ROOT = os.path.dirname(HERE)
 
 
 @functools.lru_cache(maxsize=None)
-def _vulkan_missing() -> str | None:
-    code = ("import sys, taichi as ti; ti.init(arch=ti.vulkan, log_level=ti.ERROR); "
-            "sys.exit(0 if ti.lang.impl.current_cfg().arch == ti.vulkan else 3)")
+def backend_missing(arch: str, hint: str, timeout: int = 180) -> str | None:
+    """Why Taichi cannot start ``arch`` here (it falls back to the CPU), or None. A separate process."""
+    code = (f"import sys, taichi as ti; ti.init(arch=ti.{arch}, log_level=ti.ERROR); "
+            f"sys.exit(0 if ti.lang.impl.current_cfg().arch == ti.{arch} else 3)")
     try:
-        r = subprocess.run([sys.executable, "-c", code], capture_output=True, timeout=180)
+        r = subprocess.run([sys.executable, "-c", code], capture_output=True, timeout=timeout)
     except subprocess.TimeoutExpired:
-        return "Vulkan initialisation took over 180 s"
-    if r.returncode != 0:
-        return "no Vulkan device here (Debian: apt-get install mesa-vulkan-drivers for Mesa's lavapipe)"
-    return None
+        return f"{arch} initialisation took over {timeout} s"
+    return None if r.returncode == 0 else f"no {arch} device here{hint}"
+
+
+def _vulkan_missing() -> str | None:
+    return backend_missing("vulkan", " (Debian: apt-get install mesa-vulkan-drivers for Mesa's lavapipe)")
 
 
 @pytest.fixture(scope="module")
