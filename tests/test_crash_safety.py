@@ -87,8 +87,28 @@ def test_signal_ends_with_final_frame_and_checkpoint_then_resumes(tmp_path, sig,
         assert info2["time"] == pytest.approx(t_end + 0.005, abs=1e-9)
 
 
-@pytest.mark.xfail(strict=False, reason="KNOWN REGRESSION (stop 26, fresh-clone CI): one kill left two frames at t = 0 "
-                   "(frame times 0, 0, 0.002, 0.004); seed-dependent, passed 7 of 7 reruns; open")
+def test_resume_from_the_checkpoint_before_the_first_frame_writes_each_frame_once(tmp_path):
+    """Killed after some frames but before its first periodic checkpoint, a run resumes from the pair of
+    checkpoints taken at t = 0, before the frame at t = 0 was written: that frame (and the later ones)
+    must be written once, not twice (frame times 0, 0, 0.002, ... before the fix)."""
+    out = tmp_path / "early.h5"
+    run = [a if a != "0.005" else "10" for a in RUN]        # no periodic checkpoint before the kill
+    p = start(out, *run)
+    wait_frames(p, out, 2)
+    p.send_signal(signal.SIGKILL)
+    p.communicate(timeout=60)
+    with open_run(str(out)) as f:
+        assert latest_checkpoint(f)[1]["time"] == 0.0 and f["frames/time"].shape[0] >= 2
+    r = subprocess.run([sys.executable, "-m", "taichi_dem", "run", "--resume", str(out), "--duration", "0.004",
+                        "--quiet"], env=_env(), capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    with h5py.File(out, "r") as f:
+        assert np.allclose(f["frames/time"][()], [0.0, 0.002, 0.004], rtol=0, atol=1e-9)
+        t = f["series/time"][()]
+        assert np.all(np.diff(t) > 0) and t[0] == 0.0
+    check_file(out, min_frames=3)
+
+
 def test_kill_9_at_random_moments_leaves_readable_files(tmp_path):
     """Six kills, two runs at a time: one while the run sets itself up (no frame yet: no run file, or
     a readable one), five at random moments of the stepping (frames, checkpoints, flushes going on)."""

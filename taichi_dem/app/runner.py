@@ -156,7 +156,8 @@ def run_scene(scene_name: str | None = None, preset: str | None = None, override
                 with open_run(resume) as f:
                     restored = restore_checkpoint(sim, f["checkpoint"][slot])
                 # from here to begin_swmr() the file is open in plain write mode: keep it short
-                writer = ctx.writer = RunWriter.reopen(resume, after_time=t_c)
+                writer = ctx.writer = RunWriter.reopen(resume, after_time=t_c, next_frame=float(extra["next_frame"]),
+                                                      next_series=float(extra["next_series"]))
                 if restored["rng_state"] is not None:
                     rng.bit_generator.state = restored["rng_state"]
                 for k in ("next_frame", "next_series", "next_checkpoint"):

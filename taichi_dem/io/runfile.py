@@ -95,9 +95,12 @@ class RunWriter:
         self.f.flush()
 
     @classmethod
-    def reopen(cls, path: str, after_time: float) -> "RunWriter":
-        """Open an existing run file to continue it: frames and series later than ``after_time`` (s)
-        are dropped (the resumed run writes them again). A file left by a crash is repaired first."""
+    def reopen(cls, path: str, after_time: float, next_frame: float | None = None,
+               next_series: float | None = None) -> "RunWriter":
+        """Open an existing run file to continue it: frames and series later than ``after_time`` (s),
+        and those at or after the resumed run's ``next_frame`` / ``next_series`` (s: the times it writes
+        next, e.g. the frame at t = 0 of a checkpoint taken before it), are dropped (the resumed run writes
+        them again). A file left by a crash is repaired first."""
         self = cls.__new__(cls)
         self.path = path
         self.xdmf, self.want_xdmf = None, True
@@ -109,9 +112,12 @@ class RunWriter:
         self.n = int(self.f["particles/mass"].shape[0])
         self.float = self.f["frames/position"].dtype.type
         eps = 1e-9 * max(1.0, abs(after_time))
-        for gname in ("frames", "series"):
+        for gname, t_next in (("frames", next_frame), ("series", next_series)):
             g = self.f[gname]
-            keep = int(np.searchsorted(g["time"][()], after_time + eps, side="right"))
+            t = g["time"][()]
+            keep = int(np.searchsorted(t, after_time + eps, side="right"))
+            if t_next is not None:
+                keep = min(keep, int(np.searchsorted(t, t_next - eps, side="left")))
             for ds in g.values():
                 if ds.shape[0] > keep:
                     ds.resize(keep, axis=0)
