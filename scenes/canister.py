@@ -4,9 +4,9 @@ a canister by a rotating helical coil in its throat, over an 8 mm weir.
 The run (§5.5.2): beads of the glass mixture of Table 5.1 are generated uniformly along the canister
 with its exit closed and settle for ``settle_time``; then dose after dose, each 2.24 s at 90 rpm
 (3.36 turns) and 0.32 s at rest, until a dose brings out less than ``stop_fraction`` of the largest
-(or ``max_doses``). Beads that pass the weir fall into a sink and are taken out at once (time, place
-and mass recorded: ``/particles/left_time``). Everything runs in the generic loop, so a run is
-checkpointed and resumes like any other.
+(or ``max_doses``). Beads that pass the weir fall into a sink (past the weir, or below the canister) and
+are taken out at once (time, place and mass recorded: ``/particles/left_time``). Everything runs in
+the generic loop, so a run is checkpointed and resumes like any other.
 
 Geometry: :mod:`scenes.canister_geometry` (the reconstruction of Fig 5.1, every dimension a
 parameter). Walls: the two flat side walls are analytic planes; the rest of the body, the throat,
@@ -222,7 +222,10 @@ def build(v: dict, rng) -> Model:
     rmax = float(radii.max())
     # past the weir and below the outlet's top: under the front shoulder, outside the canister
     sink = Sink((LT + LO + rmax, -1.0, -1.0), (LT + LO + 1.0, 1.0, 2 * R), name="past the weir")
+    # the canister is closed below z = 0 but for the outlet: a bead lower than that has poured (one that
+    # leaves the weir's lip with little speed falls down its outer face, short of the first box)
     over = 0.5 * (v["length"] - LT)
+    below = Sink((-over - 1.0, -1.0, -1.0), (LT + LO + 1.0, D + 1.0, -rmax), name="below the canister")
     planes = [Plane((0.0, 0.0, 0.0), (0.0, 1.0, 0.0), False, "side0"), Plane((0.0, D, 0.0), (0.0, -1.0, 0.0), False,
                                                                           "side1"),
               Plane((LT + LO, 0.5 * D, R), (-1.0, 0.0, 0.0), False, "exit gate", until=v["settle_time"], extent=R)]
@@ -231,7 +234,7 @@ def build(v: dict, rng) -> Model:
                           max(200, int(40 * v["coil_length"] / v["pitch"])))
     container = {"segments": outline_segments(g, v["screw"]), "coil": pts.tolist()}
     return Model(particles=parts, contact=contact_law(v, len(MIX_RADII)), dt=steps_dt(v), planes=planes,
-                 coils=[coil], meshes=meshes, sinks=[sink], container=container,
+                 coils=[coil], meshes=meshes, sinks=[sink, below], container=container,
                  domain=((-over - 0.005, -0.002, -0.01), (LT + LO + 0.03, D + 0.002, v["height"] + 0.005)))
 
 

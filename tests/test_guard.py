@@ -22,7 +22,22 @@ def test_runaway_speed_is_named(ti_f64):
     sim = Simulation(model(p, gravity=(0, 0, 0), domain=((-0.02,) * 3, (0.02,) * 3)))
     with pytest.raises(RunawayError, match=r"runaway kinetic energy at step 0 .*particle 2 moves 0\.16"):
         sim.check_health()
+    with pytest.raises(RunawayError) as e:
+        sim.check_health()
+    assert "outside the model's domain" not in str(e.value)     # inside it: not said
     sim.check_health(max_step_fraction=0.2)     # within a looser limit: fine
+
+
+def test_runaway_outside_the_domain_says_it_left(ti_f64):
+    """A fast particle outside the model's domain (here 0.01 m below its floor) has left its container:
+    the message says where, which a runaway inside the domain does not."""
+    v = np.zeros((3, 3))
+    v[2] = [0, 0, -80.0]
+    p = particles([[0, 0, 0], [0.005, 0, 0], [0.01, 0, -0.03]], 0.0005, velocity=v)
+    sim = Simulation(model(p, gravity=(0, 0, 0), domain=((-0.02,) * 3, (0.02,) * 3)))
+    with pytest.raises(RunawayError, match=r"particle 2 moves .*outside the model's domain \(z = -0\.03 m, "
+                                           r"below -0\.02 m\): it left through a gap"):
+        sim.check_health()
 
 
 def test_healthy_state_passes(ti_f64):

@@ -21,16 +21,6 @@ def quick(tmp_path_factory):
     return r, left, mass
 
 
-# KNOWN REGRESSION (stop 26, seen in the fresh-clone CI run): the quick canister now stops with
-# RunawayError at t = 1.65 s (a bead at 3.07 m/s) after this session's merges (the tangential spring
-# from half-step velocities and the wall-force refactor); to be bisected and fixed first next session
-from taichi_dem.engine.diagnostics import RunawayError  # noqa: E402
-
-_REGRESSION = pytest.mark.xfail(raises=RunawayError, strict=False,
-                                reason="quick canister runaway at t = 1.65 s since stop 26's merges (open)")
-
-
-@_REGRESSION
 def test_quick_canister_doses_and_accounts_for_every_bead(quick):
     r, left, mass = quick
     assert r["n_doses"] == 2 and max(r["dose_mass"]) > 0          # the coil conveys beads out
@@ -45,7 +35,6 @@ def test_quick_canister_doses_and_accounts_for_every_bead(quick):
     assert r["dose_npm"][-1] == pytest.approx(r["mass_out"] / r["mass_in"], rel=1e-9)
 
 
-@_REGRESSION
 def test_nothing_pours_while_the_gate_is_closed_or_the_flow_has_stopped(quick):
     """No bead leaves during the filling (exit gate closed, coil at rest) nor in the last 0.1 s of the
     final rest, once the beads set moving by the coil have come to rest (0.14 s after it stopped)."""
@@ -76,7 +65,6 @@ def test_bad_canister_is_refused_in_one_line(capsys, monkeypatch, setting, words
     assert len(err) == 1 and words in err[0], err
 
 
-@_REGRESSION
 def test_analyze_draws_the_canister_figures_from_the_run_file(quick, tmp_path, capsys):
     """Fig 5.10, 5.13, 5.14 next to the run; its doses recomputed from the file equal the run's JSON;
     --doses (Fig 5.11) over two runs."""

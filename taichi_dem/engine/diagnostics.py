@@ -89,9 +89,25 @@ class DiagnosticsMixin:
         if not np.isfinite(move[i]) or move[i] > max_step_fraction:
             raise RunawayError(f"runaway kinetic energy at step {self.step_count} (t = {self.time:.6g} s): "
                                f"particle {i} moves {move[i]:.3g} of its diameter per step "
-                               f"(limit {max_step_fraction:g}) at {np.linalg.norm(s['velocity'][i]):.4g} m/s")
+                               f"(limit {max_step_fraction:g}) at {np.linalg.norm(s['velocity'][i]):.4g} m/s"
+                               f"{self._outside_domain(s['position'][i])}")
         if getattr(self, "has_meshes", False):
             self.check_mesh_capacity()
+
+    def _outside_domain(self, x) -> str:
+        """'' or, for a position outside the model's explicit domain (m), the words that say so: such a
+        particle left its container through a gap in the walls or past every sink, and falls freely."""
+        if self.model.domain is None:
+            return ""
+        lo, hi = (np.asarray(v, float) for v in self.model.domain)
+        for k, name in enumerate("xyz"):
+            if k < 2 and self.periodic[k] is not None:
+                continue
+            if x[k] < lo[k] or x[k] > hi[k]:
+                side, edge = ("below", lo[k]) if x[k] < lo[k] else ("above", hi[k])
+                return (f"; it is outside the model's domain ({name} = {x[k]:.4g} m, {side} {edge:.4g} m): it left "
+                        "through a gap in the walls or past every sink")
+        return ""
 
     def _nonfinite_message(self) -> str:
         s = self.state.read()
