@@ -59,6 +59,9 @@ def test_run_json_restitution_within_2_percent(tmp_path):
               "normal_restitution", "contact_duration", "max_overlap", "rebound_velocity", "rebound_angular_velocity"):
         assert k in res
     assert len(res["rebound_velocity"]) == 3
+    with h5py.File(tmp_path / "i.h5", "r") as f:      # the drive's frame at the apex is the final one, once
+        t = f["frames/time"][()]
+        assert len(t) == 2 and t[0] == 0 and t[1] == pytest.approx(res["sim_time"], abs=1e-12)
     # never overwrite without --overwrite
     p = cli("run", "impact", "--out", str(tmp_path / "i.h5"))
     assert p.returncode == 2 and "--overwrite" in p.stderr

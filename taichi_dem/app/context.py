@@ -197,10 +197,11 @@ class RunContext:
         the scheduled one when due, so that a resumed run does not write it again, else one off the
         schedule."""
         sim, eps = self.sim, 0.5 * self.sim.dt
+        w = self.writer
+        written = w is not None and w.n_frames > 0 and abs(w.f["frames/time"][-1] - sim.time) <= eps
         if sim.time >= self.next_frame - eps:
-            self.write_frame()
             self.next_frame += self.frames_every
-        elif self.writer is None or self.writer.n_frames == 0 or self.writer.f["frames/time"][-1] != sim.time:
+        if not written:          # a scene's drive may have written it (impact: the frame at the apex)
             self.write_frame()
         if sim.time >= self.next_series - eps:
             self.record_series()
