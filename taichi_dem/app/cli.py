@@ -260,8 +260,12 @@ def cmd_export(args, scenes=None) -> int:
     from ..io import open_run
     from ..io.xdmf import write_xdmf
 
-    if not args.xdmf:
-        raise ParameterError("export: say what to write (--xdmf)")
+    if not args.xdmf and not args.vtk:
+        raise ParameterError("export: say what to write (--xdmf, --vtk DIR)")
+    if args.every < 1:
+        raise ParameterError(f"export: --every {args.every}: must be 1 or more")
+    if args.vtk and os.path.exists(args.vtk) and not os.path.isdir(args.vtk):
+        raise ParameterError(f"export: --vtk {args.vtk}: exists and is not a folder")
     _require_hdf5(args.run)
     try:
         f = open_run(args.run)
@@ -276,11 +280,23 @@ def cmd_export(args, scenes=None) -> int:
 
             c = f.attrs.get("container")
             outline = container_segments(json.loads(c) if c else None)
-        path, n = write_xdmf(f, args.run, args.out, outline=outline)
+        done = {}
+        if args.xdmf:
+            done["xdmf"], done["frames"] = write_xdmf(f, args.run, args.out, outline=outline)
+        if args.vtk:
+            from ..io.vtu import export_vtk
+
+            stem = os.path.splitext(os.path.basename(args.run))[0]
+            done["pvd"], done["vtk_frames"] = export_vtk(f, args.vtk, stem, every=args.every)
     if args.json:
-        print(json.dumps(dict(xdmf=path, frames=n, run=args.run)))
+        print(json.dumps(dict(done, run=args.run)))
     else:
-        print(f"wrote {path}: {n} frames of {args.run} (open it in ParaView with the XDMF Reader)")
+        if "xdmf" in done:
+            print(f"wrote {done['xdmf']}: {done['frames']} frames of {args.run} (open it in ParaView with the XDMF "
+                  "Reader)")
+        if "pvd" in done:
+            print(f"wrote {done['pvd']} and {done['vtk_frames']} .vtu files beside it (every {args.every}. frame of "
+                  f"{args.run})")
     return 0
 
 
@@ -429,10 +445,14 @@ def build_parser() -> argparse.ArgumentParser:
                         "ParaView): clear its open-for-write mark, drop unfinished frames")
     rp.add_argument("run", help="HDF5 run file (of a run no longer running)")
     rp.add_argument("--json", action="store_true")
-    e = sub.add_parser("export", help="files other tools read: the XDMF sidecar of a run file (ParaView, VisIt)")
+    e = sub.add_parser("export", help="files other tools read: the XDMF sidecar of a run file (ParaView, VisIt), "
+                       "VTK XML frames (.vtu/.pvd)")
     e.add_argument("run", help="HDF5 run file")
     e.add_argument("--xdmf", action="store_true", help="write RUN.xdmf beside RUN.h5, pointing into its datasets")
     e.add_argument("--out", default=None, help="the sidecar's path (default: RUN.xdmf beside the run file)")
+    e.add_argument("--vtk", default=None, metavar="DIR",
+                   help="write the frames as VTK XML files: DIR/RUN_KKKKK.vtu and DIR/RUN.pvd (a copy of the data)")
+    e.add_argument("--every", type=int, default=1, help="with --vtk: every K-th frame (default 1)")
     e.add_argument("--json", action="store_true")
     for name, (_, _, help_) in DELEGATED.items():
         sub.add_parser(name, help=help_, add_help=False)
