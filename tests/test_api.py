@@ -167,3 +167,27 @@ def test_run_and_open_run(tmp_path, threads):
     # no file: the run is read into memory and the temporary file removed
     result2, run2 = td.run("impact", "quick", threads=threads)
     assert run2.path is None and len(run2) == len(run2.frames["time"]) >= 2
+
+
+def test_run_to_xarray_holds_the_frames_by_name(tmp_path, threads):
+    """Run.to_xarray: every frame array under its name with the time and particle coordinates, the
+    particle constants as coordinates, values as the run file's (h5py)."""
+    xr = pytest.importorskip("xarray", reason="xarray is optional (pip install xarray)")
+    import h5py
+
+    out = tmp_path / "bed.h5"
+    td.run("bed", "quick", out=str(out), threads=threads, duration=0.006, frames_every=0.002,
+           settle_time=0.004, shake_time=0.002)
+    ds = td.open_run(str(out)).to_xarray()
+    assert isinstance(ds, xr.Dataset)
+    with h5py.File(out, "r") as f:
+        t = f["frames/time"][()]
+        np.testing.assert_array_equal(ds["time"].values, t)
+        assert len(t) >= 3
+        for name in ("position", "velocity", "angular_velocity", "orientation", "alive", "container_offset"):
+            np.testing.assert_array_equal(ds[name].values, f["frames"][name][()])
+        assert ds["position"].dims == ("time", "particle", "xyz") and ds["orientation"].dims[-1] == "wxyz"
+        np.testing.assert_array_equal(ds["radius"].values, f["particles/radius"][()])
+        k = len(t) // 2
+        np.testing.assert_array_equal(ds["position"].sel(time=t[k]).values, f["frames/position"][k])
+    assert ds.attrs["scene"] == "bed" and ds.attrs["preset"] == "quick"
