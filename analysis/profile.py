@@ -301,7 +301,10 @@ def analyze_profile(image, meta_or_scale, x_range=None, background=None, meta=No
     x, z, edge = prof["x"], prof["z"], prof["v_edge"].copy()
     n_wall = 0
     if walls.any():
-        near = wall_mask(meta, img.shape, margin_px=3) if meta.get("walls_px") else \
+        # a surface edge near a flat line (a wall's top, a coil's crest) may be the line's, painted
+        # over: that column is left out; a steep line (a side wall, a coil's flank) crosses the surface
+        # and the edge beside it stands
+        near = wall_mask(meta, img.shape, margin_px=3, flat_only=True) if meta.get("walls_px") else \
             _cv2().dilate(walls.astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)
         cols = np.nonzero(np.isfinite(edge))[0]
         rows = np.clip(np.floor(edge[cols]).astype(int), 0, img.shape[0] - 1)

@@ -24,9 +24,10 @@ def _cv2():
     return cv2
 
 
-def wall_mask(meta: dict | None, shape, margin_px: int = 1) -> np.ndarray:
+def wall_mask(meta: dict | None, shape, margin_px: int = 1, flat_only: bool = False) -> np.ndarray:
     """Bool (H, W): the pixels within ``wall_thickness_px / 2 + margin_px`` of a drawn container
-    segment of ``meta["walls_px"]`` (all False without such metadata)."""
+    segment of ``meta["walls_px"]`` (all False without such metadata). ``flat_only``: of the segments
+    closer to horizontal than 45 degrees only (those a surface can run along and hide under)."""
     cv2 = _cv2()
     h, w = shape[:2]
     out = np.zeros((h, w), np.uint8)
@@ -35,6 +36,8 @@ def wall_mask(meta: dict | None, shape, margin_px: int = 1) -> np.ndarray:
         return out.astype(bool)
     t = int((meta or {}).get("wall_thickness_px", 1)) + 2 * int(margin_px)
     for u0, v0, u1, v1 in segs:
+        if flat_only and abs(v1 - v0) > abs(u1 - u0):
+            continue
         p0 = (int(round(u0 * 16)), int(round(v0 * 16)))
         p1 = (int(round(u1 * 16)), int(round(v1 * 16)))
         cv2.line(out, p0, p1, 1, max(1, t), cv2.LINE_8, shift=4)
