@@ -217,11 +217,24 @@ def test_cereal_convection_quick(ti_f32, tmp_path, capsys):
     assert math.isnan(r["time_to_surface"]) and r["time_to_surface_lower_bound"] == pytest.approx(0.2)
 
 
+def _final_angles(path):
+    """Angle with the horizontal (deg) of every rod in the run file's last frame, from its quaternion
+    by R(q) e_z written out here (not the package's helper), and the rods' mass (kg)."""
+    import h5py
+
+    with h5py.File(path, "r") as f:
+        w, x, y, z = np.asarray(f["frames/orientation"][-1], float).T
+        mass = f["particles/mass"][()]
+    axis_z = 1 - 2 * (x * x + y * y)
+    return np.degrees(np.arcsin(np.clip(np.abs(axis_z), 0, 1))), mass
+
+
 def test_rods_box_quick(ti_f32, tmp_path, capsys):
     r = _quick("rods_box", tmp_path, capsys, ("mean_angle", "bottom_layers_mean_angle"))
     assert r["initial_mean_angle"] < 2.0 and r["initial_bottom_layers_mean_angle"] < 2.0
-    assert 0.0 <= r["mean_angle"] <= 90.0 and 0.0 <= r["bottom_layers_mean_angle"] <= 90.0
-    assert r["mean_angle"] > r["initial_mean_angle"]        # 3 g shakes the top of the lattice loose
+    ang, _ = _final_angles(tmp_path / "rods_box.h5")      # the observable is the final state's mean angle
+    assert r["mean_angle"] == pytest.approx(ang.mean(), abs=1e-3)
+    assert r["mean_angle"] > r["initial_mean_angle"] + 2.0   # 3 g shakes the top of the lattice loose
     assert r["fluctuant_energy"] > 0
     assert 0.02 < r["centre_of_mass_height"] < 0.2
 
@@ -253,12 +266,20 @@ def test_rods_periodic_planar_perturbation_stays_planar(ti_f32):
 
 def test_rods_periodic_quick(ti_f32, tmp_path, capsys):
     r = _quick("rods_periodic", tmp_path, capsys, ("vor", "peak_fluctuant_energy", "regime"))
+    v = scenes.get("rods_periodic").resolve("quick")
     assert r["initial_bottom_layers_mean_angle"] < 2.0
-    assert 0.0 <= r["bottom_layers_mean_angle"] <= 90.0 and 0.0 <= r["vor"] <= 1.0
-    assert np.isfinite(r["peak_fluctuant_energy"]) and r["peak_fluctuant_energy"] > 0
-    assert r["ek_over_ur"] == pytest.approx(r["peak_fluctuant_energy"] / r["U_R"])
-    assert r["U_R"] < r["U_H"] < r["U_V"]                   # eq 3.5 for L < 3 D
-    assert r["regime"] in ("horizontal", "vertical", "random")
+    ang, mass = _final_angles(tmp_path / "rods_periodic.h5")
+    assert r["mean_angle"] == pytest.approx(ang.mean(), abs=1e-3)
+    assert r["vor"] == pytest.approx(r["bottom_layers_mean_angle"] / v["vor_max_angle"], rel=1e-12)
+    # eq 3.3-3.4 with the rod's mass as the engine integrated it (eq 1.10) and the preset's D and L
+    m, g, D, L = float(mass[0]), 9.81, v["diameter"], v["length"]
+    assert r["U_H"] == pytest.approx(m * g * D, rel=1e-6) and r["U_V"] == pytest.approx(m * g * L, rel=1e-6)
+    assert r["U_R"] == pytest.approx(m * g * (L / 2 - D / 2), rel=1e-6)
+    assert r["ek_over_ur"] == pytest.approx(r["peak_fluctuant_energy"] / (m * g * (L / 2 - D / 2)), rel=1e-6)
+    # §3.7's rule: random past U_V, vertical past U_R, else horizontal
+    x, y = r["ek_over_ur"], r["ek_over_uv"]
+    assert r["regime"] == ("random" if y >= 1 else "vertical" if x >= 1 else "horizontal")
+    assert r["peak_fluctuant_energy"] > 0
     assert r["period"] == pytest.approx(0.192)
     # the phase diagram of Fig 3.13 from the run file: the run's point, E_K over the barriers of eq 3.3-3.4
     pytest.importorskip("matplotlib")
