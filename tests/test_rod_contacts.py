@@ -29,7 +29,7 @@ TC, N, SPEED = 1e-4, 100, 1.0    # contact time (s), steps per contact, approach
 GAP = 2e-5                       # m at the start
 
 
-def rod_model(e, mu=0.5):
+def rod_model(e, mu=0.5, clamp=False):
     """Parallel, crossed and collinear pairs (particles 0-5), then a rod above the floor (6)."""
     pos, axes, vel = [], [], []
     x_off = 0.0
@@ -47,7 +47,7 @@ def rod_model(e, mu=0.5):
     vel.append([0.0, 0.0, -SPEED])
     parts = Particles(position=np.array(pos, float), radius=np.full(len(pos), R), half_shaft=H, density=1000.0, species=0,
                       orientation=quat_from_axis_np(np.array(axes, float)), velocity=np.array(vel, float))
-    return Model(particles=parts, contact=ContactLaw.uniform(1, e, TC, mu), dt=TC / N, gravity=(0.0, 0.0, 0.0),
+    return Model(particles=parts, contact=ContactLaw.uniform(1, e, TC, mu, clamp_normal=clamp), dt=TC / N, gravity=(0.0, 0.0, 0.0),
                  planes=[Plane((0, 0, 0), (0, 0, 1), False, "floor")],
                  domain=((-0.02, -0.06, -0.01), (0.14, 0.06, 0.06)))
 
@@ -75,6 +75,22 @@ def test_rod_impacts_match_the_closed_forms(ti_f64, e):
     # central impacts: nothing turns (and the floor's two contacts balance)
     assert np.abs(s["angular_velocity"]).max() < 1e-9
     assert np.abs(s["velocity_half"][:, 1]).max() < 1e-12
+
+
+@pytest.mark.parametrize("e", [0.2, 0.6])
+def test_clamped_rod_impacts_match_the_closed_forms(ti_f64, e):
+    """clamp_normal (f_n >= 0) with rods, against each other and on the floor: the contact ends where
+    k xi + c dxi/dt = 0, so each rebound is the clamped closed form of its linear law (pairs: e; the flat
+    rod's two end contacts: the law scaled by 2, e' from scaled_impact), faster than the unclamped one."""
+    from test_impact import clamped_restitution
+
+    sim = Simulation(rod_model(e, clamp=True))
+    res = track(sim, gaps, normal_speeds, steps=int(2.5 * N))
+    assert list(res["touches"]) == [1, 1, 1, 1]
+    e_floor = scaled_impact(e, TC, 2.0)[0]
+    expect = [clamped_restitution(e)] * 3 + [clamped_restitution(e_floor)]
+    assert expect[0] > e and expect[3] > e_floor
+    assert res["restitution"] == pytest.approx(expect, rel=3e-3)
 
 
 def test_restitution_of_a_rod_flat_on_the_floor_is_not_the_per_contact_value():
