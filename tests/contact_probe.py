@@ -8,11 +8,12 @@ free flight, without gravity)."""
 import numpy as np
 
 
-def track(sim, gaps, normal_speeds, steps: int):
+def track(sim, gaps, normal_speeds, steps: int, each_step=None):
     """Step ``sim`` one step at a time for ``steps`` steps. ``gaps(s)`` and ``normal_speeds(s)``
     return arrays (one entry per contact) from ``sim.read()``. Returns a dict of arrays:
     v_in, v_out (normal speeds before the first touch and after the last release), t_touch,
-    t_release (s), duration (s), touches (number of separate touches), restitution = -v_out/v_in."""
+    t_release (s), duration (s), touches (number of separate touches), restitution = -v_out/v_in.
+    ``each_step(sim)``: called after every step (e.g. to force a neighbour rebuild)."""
     s = sim.read()
     g0 = np.asarray(gaps(s), float)
     v_in = np.asarray(normal_speeds(s), float)
@@ -23,6 +24,8 @@ def track(sim, gaps, normal_speeds, steps: int):
     prev, t_prev = g0, sim.time
     for _ in range(steps):
         sim.step(1)
+        if each_step is not None:
+            each_step(sim)
         s = sim.read()
         g = np.asarray(gaps(s), float)
         on = (prev > 0) & (g <= 0)

@@ -44,22 +44,24 @@ def test_clamped_normal_force_matches_closed_form(ti_f64):
     assert r["normal_restitution"] == pytest.approx(expect, rel=0.01)
 
 
-def oblique(target, e, mu, vt, vn, n=50, tc=1e-6, clamp=False):
+def oblique(target, e, mu, vt, vn, n=50, tc=1e-6, clamp=False, x0=0.0, periodic=None, rebuild=False):
     """Sphere (R 3.6 mm) at (vt, 0, -vn) onto the plane z = 0 or onto a resting twin below it, no gravity,
     dt = t_c / n. Returns the tangential relative velocity after / vt, the struck sphere's omega_y R / vt
     and the normal restitution. t_c = 1 us: the overlap (at most v_n t_c / pi = 0.3 um) shortens the
     lever arm R - xi_n / 2 of the contact point by < 1e-4 and the normal of a pair turns by < 1e-3 rad
     while the centres roll on each other; the closed forms are those of point contacts (at t_c = 0.1 ms
-    the lever arm alone moves v_t'/v_t by -0.6 %)."""
+    the lever arm alone moves v_t'/v_t by -0.6 %). ``x0``: both spheres' x (m); ``periodic``: (period,
+    origin) along x; ``rebuild``: rebuild the neighbour lists after every step (wrapping the positions)."""
     r = 0.0036
     gap = 0.2037 * vn * tc          # first touch 0.185 into a step at n = 50
-    pos = [[0.0, 0.0, r + gap]] if target == "plane" else [[0.0, 0.0, 2 * r + gap], [0.0, 0.0, 0.0]]
+    pos = [[x0, 0.0, r + gap]] if target == "plane" else [[x0, 0.0, 2 * r + gap], [x0, 0.0, 0.0]]
     vel = [[vt, 0.0, -vn]] + ([] if target == "plane" else [[0.0, 0.0, 0.0]])
     p = Particles(position=pos, radius=[r] * len(pos), half_shaft=0.0, density=2500.0, species=0, velocity=vel)
     law = ContactLaw.uniform(1, e, tc, mu, clamp_normal=clamp)   # k_t / k_n = 2/7, c_t / c_n = 1/2 (c = 0 at e = 1)
     planes = [Plane((0, 0, 0), (0, 0, 1), False, "floor")] if target == "plane" else []
+    cell = dict(periodic=(periodic[0], None), periodic_origin=(periodic[1], 0.0)) if periodic else {}
     sim = Simulation(Model(particles=p, contact=law, dt=tc / n, gravity=(0.0, 0.0, 0.0), planes=planes,
-                           domain=((-0.02, -0.02, -0.01), (0.02, 0.02, 0.02))))
+                           domain=((-0.02, -0.02, -0.01), (0.02, 0.02, 0.02)), **cell))
 
     def rel(s, k):
         v = s["velocity_half"]
@@ -67,11 +69,16 @@ def oblique(target, e, mu, vt, vn, n=50, tc=1e-6, clamp=False):
 
     def gap_of(s):
         x = s["position"]
-        return [x[0, 2] - r if target == "plane" else np.linalg.norm(x[0] - x[1]) - 2 * r]
+        d = x[0] - x[1] if target != "plane" else None
+        if d is not None and periodic:
+            d[0] -= periodic[0] * np.round(d[0] / periodic[0])             # the minimum image
+        return [x[0, 2] - r if target == "plane" else np.linalg.norm(d) - 2 * r]
 
-    res = track(sim, gap_of, lambda s: [rel(s, 2)], steps=int(1.2 * n + 0.2 * n + 5))
+    res = track(sim, gap_of, lambda s: [rel(s, 2)], steps=int(1.2 * n + 0.2 * n + 5),
+                each_step=(lambda sim_: sim_.rebuild()) if rebuild else None)
     s = sim.read()
     assert res["touches"][0] == 1
+    oblique.last = dict(s=s, res=res)
     return rel(s, 0) / vt, s["angular_velocity"][0, 1] * r / vt, res["restitution"][0]
 
 
@@ -89,6 +96,21 @@ def test_sticking_oblique_impact_reverses_the_contact_point_velocity(ti_f64, tar
     assert en == pytest.approx(1.0, rel=1e-3)
     assert tang == pytest.approx(3 / 7, rel=5e-3)
     assert spin == pytest.approx(10 / 7 if target == "plane" else 5 / 7, rel=5e-3)
+
+
+def test_tangential_spring_survives_rebuilds_and_the_periodic_seam(ti_f64):
+    """The sticking pair impact with its neighbour lists rebuilt after every step, and again with the
+    moving sphere crossing an x-periodic seam in mid-contact (wrapped at the rebuild): the spring is
+    carried across both, so the outcome is that of the undisturbed contact (to 1e-9) and the closed form."""
+    plain = oblique("particle", 1.0, 1.0, 0.5, 1.0)
+    rebuilt = oblique("particle", 1.0, 1.0, 0.5, 1.0, rebuild=True)
+    # 0.5 m/s: 0.1 um to the touch, 0.5 um in contact; the seam at x = 0.02 is crossed after 0.6 us
+    seam = oblique("particle", 1.0, 1.0, 0.5, 1.0, x0=0.02 - 4e-7, periodic=(0.04, -0.02), rebuild=True)
+    assert rebuilt == pytest.approx(plain, rel=1e-9, abs=1e-12)
+    x = oblique.last["s"]["position"][:, 0]
+    assert x[0] < -0.02 + 1e-6 < 0.02 - 1e-6 < x[1]                   # sphere 0 was wrapped across the seam
+    assert seam == pytest.approx(plain, rel=1e-9, abs=1e-12)
+    assert seam[0] == pytest.approx(3 / 7, rel=5e-3) and seam[1] == pytest.approx(5 / 7, rel=5e-3)
 
 
 @pytest.mark.parametrize("target", ["plane", "particle"])
