@@ -23,6 +23,8 @@ class Scene:
     sample_times: Callable | None = None  # sample_times(values) -> times (s) the series are also recorded at,
     #                                       exactly: an observable named for a time is taken at that time
     thesis: str = ""                  # thesis section
+    count: Callable | None = None         # count(values) -> particles build() creates, without building:
+    #                                       the memory check before anything is allocated (docs/faults.md)
 
     def resolve(self, preset: str | None = None, overrides: dict | None = None) -> dict[str, Any]:
         base = {}

@@ -132,4 +132,5 @@ def _sample_at(ts, t: float) -> int:
 
 SCENE = Scene(name="bed", summary="shared peer benchmark: 11 232 polydisperse spheres poured, then the floor shaken",
               params=PARAMS, presets=PRESETS, build=build, duration=lambda v: v["settle_time"] + v["shake_time"],
-              observables=observables, series=series, sample_times=sample_times, thesis="../shared/peers")
+              observables=observables, series=series, sample_times=sample_times, thesis="../shared/peers",
+              count=lambda v: v["n_x"] * v["n_x"] * v["n_z"])

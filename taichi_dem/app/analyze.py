@@ -6,6 +6,7 @@ import json
 import os
 import sys
 
+import h5py
 import numpy as np
 
 from ..io.runfile import open_run
@@ -35,8 +36,12 @@ def _read(path: str):
     """(attrs, result, series, n_frames) of a run file; an OSError or FileNotFoundError names the file."""
     if not os.path.isfile(path):
         raise FileNotFoundError(f"no such run file: {path}")
+    from ..io.faults import DamagedRunFile
+
     try:
         f = open_run(path)
+    except DamagedRunFile:
+        raise
     except OSError as e:
         raise OSError(str(e) if path in str(e) else f"cannot read {path}: {e}") from None
     with f:
@@ -81,12 +86,25 @@ def series_figure(t, v, name: str, title: str):
 def analyze_run(path: str, json_only: bool = False, plots: bool = True, window=None) -> int:
     """Print a run's metrics: a table with units, or with ``json_only`` one JSON object alone; ``window``
     = (t0, t1) s adds the mean of every series over t0 < t <= t1 as ``<series>_mean`` and ``window``."""
+    from ..io.faults import DamagedRunFile
+    from ..io.salvage import READ_ERRORS
+
     try:
         attrs, result, series, n_frames = _read(path)
         means = _window_means(path, series, window) if window else {}
-    except (OSError, ValueError) as e:
+    except FileNotFoundError as e:
         print(f"taichi-dem: error: {e}", file=sys.stderr)
         return 2
+    except DamagedRunFile as e:
+        return _analyze_damaged(path, e.what.split("; 'taichi-dem repair")[0], json_only, window)
+    except ValueError as e:
+        print(f"taichi-dem: error: {e}", file=sys.stderr)
+        return 2
+    except READ_ERRORS as e:
+        if not h5py.is_hdf5(path):
+            print(f"taichi-dem: error: {e}", file=sys.stderr)
+            return 2
+        return _analyze_damaged(path, f"a part does not read ({str(e).splitlines()[0]})", json_only, window)
     metrics = {k: v for k, v in result.items() if k not in ("output",)}
     metrics["frames"] = n_frames
     for k, v in series.items():
@@ -124,6 +142,33 @@ def analyze_run(path: str, json_only: bool = False, plots: bool = True, window=N
     for w in written:
         print(f"wrote {w}")
     return 0
+
+
+def _analyze_damaged(path: str, what: str, json_only: bool, window) -> int:
+    """A damaged run file: the metrics of what reads (frames before the damage; no plots), then one
+    line naming the damage; exit 2."""
+    from ..io.salvage import survey
+
+    try:
+        r = survey(path)
+    except OSError as e:
+        print(f"taichi-dem: error: {path} is damaged: {what}; nothing reads ({e})", file=sys.stderr)
+        return 2
+    try:
+        import contextlib
+        import io
+
+        err = io.StringIO()
+        with contextlib.redirect_stderr(err):
+            code = analyze_run(r["copy"], json_only=json_only, plots=False, window=window)
+    finally:
+        os.unlink(r["copy"])
+    lost = f"{r['frames']} of {r['frames_listed']} frames" + (f", t = {r['time'][0]:.6g} to {r['time'][1]:.6g} s"
+                                                               if r["time"] else "")
+    kept = f"the metrics above are of what reads ({lost})" if code == 0 else "nothing of it could be analysed"
+    print(f"taichi-dem: error: {path} is damaged: {what}; {kept}; 'taichi-dem repair {path}' keeps it",
+          file=sys.stderr)
+    return 2
 
 
 def phase_diagram(paths, out_png: str, json_only: bool = False) -> int:

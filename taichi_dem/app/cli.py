@@ -1,7 +1,8 @@
 """``taichi-dem`` command line (also ``python -m taichi_dem``).
 
 Errors in the user's input print one line ``taichi-dem: error: ...`` and exit with code 2;
-a simulation that goes wrong (non-finite values, runaway overlap) exits with code 3.
+a simulation that goes wrong (non-finite values, runaway overlap) exits with code 3; a run whose
+disk fills up (no room for the run file) exits with code 4 (docs/faults.md).
 """
 from __future__ import annotations
 
@@ -16,9 +17,32 @@ from .registry import as_registry
 from .picture_args import add_picture_args
 
 
+EXIT_NO_ROOM = 4    # the run file's disk is full (or a quota, or a file-size limit): docs/faults.md
+
+
 def _err(msg: str, code: int = 2) -> int:
     print(f"taichi-dem: error: {msg}", file=sys.stderr)
     return code
+
+
+def _no_room_line(out: str, r: dict) -> str:
+    """The one line of a run stopped because its run file found no room (result ``r`` of run_scene)."""
+    k, t, c = r["frames_kept"], r["last_frame_time"], r["checkpoint_time"]
+    after = f"after frame {k} at t = {t:.6g} s" if k else "before the first frame"
+    ckpt = f"the checkpoint at t = {c:.6g} s" if c is not None else "no checkpoint"
+    left = "" if r.get("closed", True) else " (left marked open for writing: --resume repairs it)"
+    return (f"{r['no_room']} {after}; {k} frames and {ckpt} are in {out}{left}; {r['no_room_advice']} and "
+            f"`taichi-dem run --resume {out}`")
+
+
+def _exit_now(code: int) -> None:
+    """End the process at once where a run file could not be closed (HDF5 would crash at exit)."""
+    from ..io.runfile import abandoned
+
+    if abandoned():
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
 
 
 def _check_backend(args) -> None:
@@ -46,10 +70,12 @@ def show_run_config(args) -> int:
 
     if not args.config:
         raise ParameterError(f"show {args.scene}: a run file; add --config to print the TOML that reruns it")
+    from ..io.salvage import READ_ERRORS
+
     try:
         with open_run(args.scene) as f:
             attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
-    except OSError as e:
+    except READ_ERRORS as e:
         raise ParameterError(f"{args.scene}: cannot open as a run file ({str(e).splitlines()[0]})") from None
     if "scene" not in attrs:
         raise ParameterError(f"{args.scene}: not a taichi-dem run file (no scene attribute)")
@@ -70,7 +96,7 @@ def cmd_show(args, scenes) -> int:
     rows = describe(sc.params)
     if args.json:
         print(json.dumps(dict(scene=sc.name, summary=sc.summary, thesis=sc.thesis, parameters=rows,
-                              presets=sc.presets)))
+                              presets=sc.presets, memory=_memory_line(sc))))
         return 0
     print(f"{sc.name}: {sc.summary} (thesis {sc.thesis})")
     print(f"{'parameter':22s} {'default':>12s} {'unit':8s} {'allowed':18s} description")
@@ -81,7 +107,22 @@ def cmd_show(args, scenes) -> int:
     print("presets:")
     for k, v in sc.presets.items():
         print(f"  {k}: {json.dumps(v) if v else '(defaults)'}")
+    print(f"memory: {_memory_line(sc)}")
     return 0
+
+
+def _memory_line(sc) -> str:
+    """The run's memory estimate for the defaults against what this machine has (engine.footprint),
+    from the scene's count(); a scene without one is estimated by `run`, from its built model
+    (building it can take minutes: the canister's fill)."""
+    from ..engine import footprint
+
+    if getattr(sc, "count", None) is None:
+        return "estimated by 'run' from the built model, before anything is compiled (no particle count here)"
+    est = footprint.estimate(int(sc.count(sc.resolve(None, {}))))
+    host = footprint.host_available()
+    have = f"; this machine has {footprint.size(host)} available" if host is not None else ""
+    return f"a run with the defaults needs {footprint.describe(est)}{have}"
 
 
 def fresh_default_out(scene: str, preset: str | None, overwrite: bool = False) -> str:
@@ -126,6 +167,8 @@ def cmd_run(args, scenes) -> int:
             raise ParameterError(f"--{name.replace('_', '-')} {v!r} must be a positive number of seconds")
     if args.image and os.path.exists(args.image) and not args.overwrite:
         raise ParameterError(f"{args.image} exists; pass --overwrite to replace it")
+    from ..io.faults import NoRoom
+
     try:
         result = run_scene(args.scene, args.preset, overrides, duration=args.duration, out=out,
                            frames_every=args.frames_every, arch=args.arch, precision=args.precision,
@@ -137,6 +180,17 @@ def cmd_run(args, scenes) -> int:
         if args.json:
             print(json.dumps(e.result, default=float))
         return 0
+    except NoRoom as e:          # before the first frame: nothing kept
+        code = _err(f"{e.reason} writing {out} before the first frame: nothing kept; {e.advice} and run again",
+                    EXIT_NO_ROOM)
+        _exit_now(code)
+        return code
+    if result.get("no_room"):
+        if args.json:
+            print(json.dumps(result, default=float))
+        code = _err(_no_room_line(out, result), EXIT_NO_ROOM)
+        _exit_now(code)
+        return code
     if result.get("interrupted"):
         if args.json:
             print(json.dumps(result, default=float))
@@ -267,16 +321,22 @@ def cmd_export(args, scenes=None) -> int:
         f = open_run(args.run)
     except OSError as e:
         raise ParameterError(f"{args.run}: cannot open as a run file ({e})") from None
+    from ..io.salvage import READ_ERRORS
+
     with f:
         if "frames" not in f or "particles" not in f:
             raise ParameterError(f"{args.run}: not a taichi-dem run file (no /frames, /particles)")
         outline = None
-        if "walls" not in f:           # a file from before /walls: the renderer's outline of the container
-            from ..render.framing import container_segments
+        try:
+            if "walls" not in f:           # a file from before /walls: the renderer's outline of the container
+                from ..render.framing import container_segments
 
-            c = f.attrs.get("container")
-            outline = container_segments(json.loads(c) if c else None)
-        path, n = write_xdmf(f, args.run, args.out, outline=outline)
+                c = f.attrs.get("container")
+                outline = container_segments(json.loads(c) if c else None)
+            path, n = write_xdmf(f, args.run, args.out, outline=outline)
+        except READ_ERRORS as e:
+            raise ParameterError(f"{args.run} is damaged: a part does not read ({str(e).splitlines()[0]}); "
+                                 f"'taichi-dem repair {args.run}' keeps what reads") from None
     if args.json:
         print(json.dumps(dict(xdmf=path, frames=n, run=args.run)))
     else:
@@ -290,8 +350,11 @@ def cmd_repair(args, scenes=None) -> int:
     from ..io import repair
     from ..io.xdmf import write_xdmf
 
+    from ..io.faults import check_not_busy
+
     _require_hdf5(args.run)
     try:
+        check_not_busy(args.run, "repair")
         r = repair(args.run)
         with h5py.File(args.run, "r") as f:
             if "frames" not in f or "particles" not in f:
@@ -300,6 +363,14 @@ def cmd_repair(args, scenes=None) -> int:
     except OSError as e:
         raise ParameterError(f"{args.run}: cannot repair ({str(e).splitlines()[0]})") from None
     r["run"] = args.run
+    if r["damaged"]:
+        if args.json:
+            print(json.dumps(r))
+        ck = r["checkpoint"]
+        span = f" (t = {r['time'][0]:.6g} to {r['time'][1]:.6g} s)" if r["time"] else ""
+        ckpt = f"the checkpoint at t = {ck['time']:.6g} s" if ck else "no checkpoint (none survived)"
+        return _err(f"{args.run} is damaged: {r['damaged']}; kept what reads: {r['frames']} frames{span} and "
+                    f"{ckpt}, now in {args.run}; the damaged original is {r['original']}")
     if args.json:
         print(json.dumps(r))
         return 0

@@ -15,6 +15,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import sys
 import time as _time
 
 import numpy as np
@@ -22,7 +23,9 @@ import numpy as np
 from ..engine import Simulation, runtime
 from ..engine.params import ParameterError
 from ..io import OutputExistsError, RunWriter, get_json, latest_checkpoint, open_run, restore_checkpoint
+from ..io.faults import NoRoom
 from ..io.walls import wall_geometry
+from . import preflight
 from .context import Progress, RunContext, RunInterrupted, StopSignals
 from .registry import as_registry
 
@@ -38,17 +41,42 @@ class RunComplete(Exception):
 
 def _resume_setup(path: str, duration, checkpoint_every, scenes):
     """Scene, values, seed, options and the checkpoint to continue from, read from a run file."""
+    from ..io import is_marked_open, repair
+    from ..io.runfile import _read_whole
+    from ..io.faults import DamagedRunFile, cut_damage
+    from ..io.salvage import READ_ERRORS
+
+    cut = cut_damage(path)
+    if cut:
+        from ..io.runfile import _tail_only
+        from ..io.salvage import survey
+
+        sv = survey(path)
+        try:
+            mid_write = is_marked_open(path) and not sv["problems"] and _tail_only(path, sv["copy"])
+        finally:
+            os.unlink(sv["copy"])
+        if not mid_write:
+            raise ParameterError(_damaged_line(path, cut, sv))
+        r = repair(path)      # a run stopped mid-write (disk full): its last flush never reached the disk
+        print(f"taichi-dem: note: {path}: the run that wrote it stopped mid-write; repaired, kept {r['frames']} "
+              f"frames", file=sys.stderr)
     try:
         f = open_run(path)
-    except OSError as e:
-        raise ParameterError(f"--resume {path}: cannot open ({e})") from None
-    with f:
-        a = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
-        slot, info = latest_checkpoint(f)
-        if slot is None:
-            raise ParameterError(f"--resume {path}: the file holds no complete checkpoint")
-        extra = get_json(f["checkpoint"][slot], "extra")
-        stored = a.get("result")
+        with f:
+            a = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
+            slot, info = latest_checkpoint(f)
+            if slot is None:
+                raise ParameterError(f"--resume {path}: the file holds no complete checkpoint")
+            extra = get_json(f["checkpoint"][slot], "extra")
+            f["checkpoint"][slot].visititems(_read_whole)   # every part reads
+            stored = a.get("result")
+    except DamagedRunFile as e:
+        raise ParameterError(_damaged_line(path, e.what.split("; 'taichi-dem repair")[0])) from None
+    except READ_ERRORS as e:
+        if not os.path.exists(path):
+            raise
+        raise ParameterError(_damaged_line(path, f"a part does not read ({str(e).splitlines()[0]})")) from None
     scene = scenes.get(a["scene"])
     if scene.drive is not None:
         raise ParameterError(f"--resume: scene {scene.name} runs its own loop (drive) and cannot be resumed; "
@@ -62,6 +90,21 @@ def _resume_setup(path: str, duration, checkpoint_every, scenes):
         extra["checkpoint_every"] = checkpoint_every
         extra["next_checkpoint"] = t_c + checkpoint_every
     return scene, values, a, slot, t_c, end, extra
+
+
+def _damaged_line(path: str, what: str, survey: dict | None = None) -> str:
+    """--resume of a damaged file: what is damaged, whether a checkpoint survived, what to do."""
+    if survey is None:
+        from ..io.salvage import survey as look
+
+        survey = look(path)
+        os.unlink(survey["copy"])
+    c, k = survey["checkpoint"], survey["frames"]
+    if c is not None:
+        return (f"--resume {path}: the file is damaged ({what}); a checkpoint survived (t = {c['time']:.6g} s): "
+                f"'taichi-dem repair {path}' keeps it and the {k} frames before the damage, then --resume again")
+    return (f"--resume {path}: the file is damaged ({what}); no checkpoint survived: run it again "
+            f"('taichi-dem repair {path}' keeps the {k} frames that read)")
 
 
 def run_scene(scene_name: str | None = None, preset: str | None = None, overrides: dict | None = None, *,
@@ -89,6 +132,7 @@ def run_scene(scene_name: str | None = None, preset: str | None = None, override
     if checkpoint_every is not None and not (math.isfinite(checkpoint_every) and checkpoint_every > 0):
         raise ParameterError(f"--checkpoint-every {checkpoint_every!r} must be a positive number of seconds")
     if resume is not None:
+        preflight.check_output(resume, resume=True)      # before the file is read (or repaired)
         scene, values, attrs, slot, t_c, duration, extra = _resume_setup(resume, duration, checkpoint_every, scenes)
         preset = attrs.get("preset") or None
         seed, arch, precision = int(attrs["seed"]), str(attrs["arch"]), str(attrs["precision"])
@@ -98,9 +142,10 @@ def run_scene(scene_name: str | None = None, preset: str | None = None, override
     else:
         scene = scenes.get(scene_name)
         values = scene.resolve(preset, overrides)
+    if out and resume is None:
+        preflight.check_output(out, overwrite=overwrite)
     rng = np.random.default_rng(seed)
-    model = scene.build(values, rng)
-    model.validate()
+    model, footprint = preflight.build_model(scene, values, rng, precision, arch)
     if duration is None:
         duration = float(scene.duration(values))
     wanted = scene.schedule(values) if getattr(scene, "schedule", None) is not None else {}
@@ -118,6 +163,9 @@ def run_scene(scene_name: str | None = None, preset: str | None = None, override
         series_every = max(min(frames_every, duration / 100.0 if duration > 0 else 1.0), model.dt)
     if checkpoint_every is None and resume is None:
         checkpoint_every = max(duration / 10.0, model.dt) if duration > 0 else None
+    if out:
+        preflight.warn_disk(out, model, footprint, precision, duration - (t_c if resume is not None else 0.0),
+                            frames_every, series_every, new_file=resume is None)
     render_dir = None
     if render_every:
         from .render_hook import default_render_dir, prepare_render_dir
@@ -176,7 +224,7 @@ def run_scene(scene_name: str | None = None, preset: str | None = None, override
             if writer is not None:
                 writer.begin_swmr()
             steps0 = sim.step_count
-            interrupted = None
+            interrupted = no_room = None
             try:
                 if stop.signum is not None:
                     raise RunInterrupted(stop.signum)
@@ -187,8 +235,16 @@ def run_scene(scene_name: str | None = None, preset: str | None = None, override
                     extra_obs = {}
             except RunInterrupted as e:
                 interrupted, extra_obs = e, {}
-            ctx.finish()                         # ctx.sim: a drive may have swapped in another
-            ctx.write_checkpoint()
+            except NoRoom as e:
+                no_room, extra_obs = e, {}
+            if no_room is None:
+                try:
+                    ctx.finish()                 # ctx.sim: a drive may have swapped in another
+                    ctx.write_checkpoint()
+                except NoRoom as e:
+                    no_room = e
+            if no_room is not None:
+                keep_final_state(ctx, writer)
             ctx.check_mass_balance()
             sim = ctx.sim
             renders = hook.finish() if hook is not None else None
@@ -210,9 +266,45 @@ def run_scene(scene_name: str | None = None, preset: str | None = None, override
             result["resumed_from"] = t_c
         if interrupted is not None:
             result.update(interrupted=str(interrupted), signal=interrupted.signum)
+        if no_room is not None:
+            result.update(no_room=no_room.reason, no_room_advice=no_room.advice)
         if writer is not None:
-            writer.set_attrs(result=result)
+            try:
+                writer.set_attrs(result=result)
+            except NoRoom:
+                writer.abandon()
+        if no_room is not None:
+            try:
+                writer.close()
+            except NoRoom:
+                pass
+            result.update(frames_kept=writer.durable_frames, last_frame_time=writer.durable_time,
+                          checkpoint_time=writer.durable_checkpoint, closed=not writer.fault)
         return result
+    except NoRoom:
+        if writer is not None:
+            writer.discard()       # before the first frame: the .part file goes (a resumed file stays)
+        raise
     finally:
         if writer is not None:
             writer.close()
+
+
+def keep_final_state(ctx, writer) -> None:
+    """After a write failed for lack of room (as after SIGTERM, without the extra frame): free the
+    writer's reserve, finish the failed write, then the final checkpoint; where that does not fit
+    either, leave the file as the last good flush left it (RunWriter.abandon)."""
+    if writer.recover():
+        sim, eps = ctx.sim, 0.5 * ctx.sim.dt
+        if writer.durable_time is not None and abs(writer.durable_time - sim.time) <= eps \
+                and ctx.next_frame <= sim.time + eps:      # the frame that failed is whole now: not again
+            ctx.next_frame += ctx.frames_every
+        ser = writer.f["series/time"]
+        if ser.shape[0] and abs(float(ser[-1]) - sim.time) <= eps and ctx.next_series <= sim.time + eps:
+            ctx.next_series += ctx.series_every
+        try:
+            ctx.write_checkpoint()
+            return
+        except NoRoom:
+            pass
+    writer.abandon()

@@ -24,11 +24,20 @@ in its superblock: :func:`open_run` opens it anyway (SWMR read, else a copy with
 and :func:`repair` clears the mark in place (``run --resume`` does). A checkpoint slot is marked
 incomplete before it is rewritten, so one of the two is always whole.
 
+No room (:mod:`.faults`): a write that fails for lack of space raises :class:`~.faults.NoRoom`
+holding what the file durably has. While frames are written a reserve file ``RUN.h5.reserve``
+(:data:`RESERVE` bytes plus two frames) stands beside the run file; :meth:`RunWriter.recover` deletes
+it and writes again what the failed flush held, so that the final checkpoint and the result fit and
+the file closes cleanly. Where even that fails, :meth:`RunWriter.abandon` leaves the file as a
+``kill -9`` would (every frame flushed before the fault readable) and :func:`abandoned` tells the
+caller to end the process with ``os._exit``: HDF5 would crash at exit flushing what cannot be written.
+
 Beside the file, ``RUN.xdmf`` (:mod:`.xdmf`) lets ParaView and VisIt read it: written with the first
 frame, extended after each frame's flush, rewritten whole at close.
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shutil
@@ -39,13 +48,26 @@ import numpy as np
 
 from .. import __version__
 from .checkpoint import checkpoint_info, json_default, put_json, save_checkpoint
-from .xdmf import XdmfAppender, write_xdmf
+from .faults import NoRoom, no_room_errno
+from .xdmf import XdmfAppender, sidecar_path, write_xdmf
 
 FORMAT = "taichi-dem/1"   # the run-file contract of SPEC §5; bump on an incompatible change
 # HDF5 1.10 file format (the least SWMR needs), not the library's latest: h5py's HDF5 2.0 writes by
 # default objects that HDF5 1.x (ParaView, VisIt, VTK, Debian's h5dump) cannot read
 LIBVER = ("v110", "v110")
 FRAME_FIELDS = {"position": 3, "orientation": 4, "velocity": 3, "angular_velocity": 3}
+RESERVE = 256 * 1024      # bytes kept free beside a run file being written, plus two frames (see module doc)
+_ABANDONED = []           # h5py files left unclosed after a write failed for lack of room
+
+
+def abandoned() -> bool:
+    """Whether a run file was left unclosed after a failed write (end the process with ``os._exit``)."""
+    return bool(_ABANDONED)
+
+
+def frame_bytes(n: int, precision: str = "f32") -> int:
+    """Bytes of one frame of n particles, uncompressed (13 floats and a flag a particle)."""
+    return n * (13 * (8 if precision == "f64" else 4) + 1) + 32
 
 
 class OutputExistsError(FileExistsError):
@@ -61,7 +83,17 @@ class RunWriter:
         os.makedirs(d, exist_ok=True)
         self.path = path
         self.xdmf, self.want_xdmf = None, xdmf
-        self.f = h5py.File(path + ".part", "w", libver=LIBVER)   # renamed by begin_swmr (or close)
+        self._reset_room(reserve=RESERVE + 2 * frame_bytes(particles.n, precision))
+        self.f = None
+        try:
+            with self._room():
+                self.f = h5py.File(path + ".part", "w", libver=LIBVER)   # renamed by begin_swmr (or close)
+                self._setup(scene, preset, config, particles, meta, precision, walls)
+        except NoRoom:
+            self.discard()
+            raise
+
+    def _setup(self, scene, preset, config, particles, meta, precision, walls):
         self.n = particles.n
         self.float = np.float64 if precision == "f64" else np.float32
         a = self.f.attrs
@@ -94,6 +126,83 @@ class RunWriter:
                                                      chunks=(1024,))
         self.f.flush()
 
+    # ------------------------------------------------------------------ no room (module doc)
+    def _reset_room(self, reserve: int):
+        self.reserve_bytes, self.reserve_path = int(reserve), None
+        self.fault = None                  # the NoRoom of a failed write, until recover() succeeds
+        self.durable_frames, self.durable_time, self.durable_checkpoint = 0, None, None
+
+    @contextlib.contextmanager
+    def _room(self):
+        """A write: one that fails for lack of room raises NoRoom (and no later write is tried)."""
+        if self.fault is not None:
+            raise self.fault
+        try:
+            yield
+        except Exception as e:
+            err = no_room_errno(e)
+            if err is None:
+                raise
+            self.fault = NoRoom(err, self.path, self.durable_frames, self.durable_time, self.durable_checkpoint)
+            raise self.fault from None
+
+    def _make_reserve(self):
+        path = self.path + ".reserve"
+        try:
+            with open(path, "wb") as fh:
+                if hasattr(os, "posix_fallocate"):
+                    os.posix_fallocate(fh.fileno(), 0, self.reserve_bytes)
+                else:                                   # pragma: no cover (not Linux)
+                    fh.write(b"\0" * self.reserve_bytes)
+        except OSError:
+            with contextlib.suppress(OSError):
+                os.unlink(path)
+            raise
+        self.reserve_path = path
+
+    def _drop_reserve(self):
+        if self.reserve_path is not None:
+            with contextlib.suppress(OSError):
+                os.unlink(self.reserve_path)
+            self.reserve_path = None
+
+    def recover(self) -> bool:
+        """After a NoRoom: delete the reserve and write what the failed flush held. True when the
+        file is whole again (later writes are tried again), False when there is still no room."""
+        self._drop_reserve()
+        if self.f is None:
+            return False
+        try:
+            self.f.flush()
+        except Exception:
+            return False
+        self.fault = None
+        t = self.f["frames/time"]
+        self.durable_frames = int(t.shape[0])
+        self.durable_time = float(t[-1]) if t.shape[0] else None
+        return True
+
+    def abandon(self):
+        """Stop writing without closing (see module doc): the file stays as the last good flush left it."""
+        self._drop_reserve()
+        if self.xdmf is not None:
+            with contextlib.suppress(OSError):
+                self.xdmf.close()
+            self.xdmf = None
+        if self.f is not None:
+            _ABANDONED.append((self.f, getattr(self, "_held", [])))
+            self.f, self._held = None, []
+        if self.fault is None:
+            self.fault = NoRoom(28, self.path, self.durable_frames, self.durable_time, self.durable_checkpoint)
+
+    def discard(self):
+        """Abandon a file not yet placed (``RUN.h5.part``, before the first frame) and delete it."""
+        placed = self.f is None or self.f.filename == self.path
+        self.abandon()
+        if not placed:
+            with contextlib.suppress(OSError):
+                os.unlink(self.path + ".part")
+
     @classmethod
     def reopen(cls, path: str, after_time: float) -> "RunWriter":
         """Open an existing run file to continue it: frames and series later than ``after_time`` (s)
@@ -108,6 +217,8 @@ class RunWriter:
             self.f = h5py.File(path, "a", libver=LIBVER)
         self.n = int(self.f["particles/mass"].shape[0])
         self.float = self.f["frames/position"].dtype.type
+        self._reset_room(reserve=RESERVE + 2 * frame_bytes(self.n, "f64" if self.float == np.float64 else "f32"))
+        self.durable_checkpoint = (latest_checkpoint(self.f)[1] or {}).get("time")
         eps = 1e-9 * max(1.0, abs(after_time))
         for gname in ("frames", "series"):
             g = self.f[gname]
@@ -116,6 +227,9 @@ class RunWriter:
                 if ds.shape[0] > keep:
                     ds.resize(keep, axis=0)
         self.f.flush()
+        t = self.f["frames/time"]
+        self.durable_frames = int(t.shape[0])
+        self.durable_time = float(t[-1]) if t.shape[0] else None
         return self
 
     def add_series(self, names):
@@ -130,27 +244,40 @@ class RunWriter:
     def write_checkpoint(self, sim, **kw):
         """Write the state of ``sim`` into the older of the two slots /checkpoint/{0,1} (kw: as
         :func:`taichi_dem.io.checkpoint.save_checkpoint`)."""
-        g = self.f.require_group("checkpoint")
-        infos = [checkpoint_info(g[str(k)]) if str(k) in g else None for k in (0, 1)]
-        slot = min((0, 1), key=lambda k: -1 if infos[k] is None else infos[k]["step_count"])
-        sg = g.require_group(str(slot))
-        if "complete" in sg:
-            put_json(sg, "complete", {"step_count": -1, "time": float("nan")})
+        with self._room():
+            g = self.f.require_group("checkpoint")
+            infos = [checkpoint_info(g[str(k)]) if str(k) in g else None for k in (0, 1)]
+            slot = min((0, 1), key=lambda k: -1 if infos[k] is None else infos[k]["step_count"])
+            sg = g.require_group(str(slot))
+            if "complete" in sg:
+                put_json(sg, "complete", {"step_count": -1, "time": float("nan")})
+                self.f.flush()
+            save_checkpoint(sim, sg, **kw)
             self.f.flush()
-        save_checkpoint(sim, sg, **kw)
-        self.f.flush()
-        put_json(g, "current", {"slot": slot, "step_count": int(sim.step_count), "time": float(sim.time)})
-        self.f.flush()
+            put_json(g, "current", {"slot": slot, "step_count": int(sim.step_count), "time": float(sim.time)})
+            self.f.flush()
+        self.durable_checkpoint = float(sim.time)
 
     def begin_swmr(self):
         """From now on no object is created; every flush leaves a consistent file (see module doc)."""
-        self._close_and_place()
-        fapl = h5py.h5p.create(h5py.h5p.FILE_ACCESS)
-        fapl.set_libver_bounds(h5py.h5f.LIBVER_V110, h5py.h5f.LIBVER_V110)
-        self.f = h5py.File(h5py.h5f.open(os.fsencode(self.path), h5py.h5f.ACC_RDWR | h5py.h5f.ACC_SWMR_WRITE,
-                                         fapl=fapl))
+        with self._room():
+            self._close_and_place()
+            fapl = h5py.h5p.create(h5py.h5p.FILE_ACCESS)
+            fapl.set_libver_bounds(h5py.h5f.LIBVER_V110, h5py.h5f.LIBVER_V110)
+            self.f = h5py.File(h5py.h5f.open(os.fsencode(self.path), h5py.h5f.ACC_RDWR | h5py.h5f.ACC_SWMR_WRITE,
+                                             fapl=fapl))
+            self._hold_datasets()
+            self._make_reserve()
+
+    def _hold_datasets(self):
+        """Keep one handle of every dataset open while writing: HDF5 writes a dataset's cached chunks
+        when its last handle closes, and a handle closed while the disk is full leaves h5py's state
+        broken (a crash at the file's close); with one held, closing the others writes nothing."""
+        self._held = []
+        self.f.visititems(lambda name, obj: self._held.append(obj) if isinstance(obj, h5py.Dataset) else None)
 
     def _close_and_place(self):
+        self._held = []
         name = self.f.filename
         self.f.flush()
         self.f.close()
@@ -159,9 +286,12 @@ class RunWriter:
             os.replace(name, self.path)
 
     def mark_left(self, i: int, time: float, position):
-        p = self.f["particles"]
-        p["left_time"][i] = time
-        p["left_position"][i] = position
+        if self.f is None:          # abandoned: the particle's leaving is in the checkpoint's schedule
+            return
+        with self._room():
+            p = self.f["particles"]
+            p["left_time"][i] = time
+            p["left_position"][i] = position
 
     @property
     def n_frames(self) -> int:
@@ -169,24 +299,30 @@ class RunWriter:
 
     def write_frame(self, state: dict):
         """Append one frame from ``Simulation.read()``; flushed before returning."""
-        fr = self.f["frames"]
-        k = self.n_frames
-        for name in list(FRAME_FIELDS) + ["alive"]:
-            ds = fr[name]
-            ds.resize(k + 1, axis=0)
-            ds[k] = state[name]
-        fr["container_offset"].resize(k + 1, axis=0)
-        fr["container_offset"][k] = state["container_offset"]
-        fr["time"].resize(k + 1, axis=0)   # time last: a frame counts once its time is there
-        fr["time"][k] = state["time"]
-        self.f.flush()
-        if self.want_xdmf:       # after the flush: the sidecar never lists a frame the file lacks
-            if self.xdmf is None:
-                self.xdmf = XdmfAppender(self.f, self.path)
-            else:
-                self.xdmf.append(k, float(state["time"]))
+        with self._room():
+            fr = self.f["frames"]
+            k = self.n_frames
+            for name in list(FRAME_FIELDS) + ["alive"]:
+                ds = fr[name]
+                ds.resize(k + 1, axis=0)
+                ds[k] = state[name]
+            fr["container_offset"].resize(k + 1, axis=0)
+            fr["container_offset"][k] = state["container_offset"]
+            fr["time"].resize(k + 1, axis=0)   # time last: a frame counts once its time is there
+            fr["time"][k] = state["time"]
+            self.f.flush()
+            self.durable_frames, self.durable_time = k + 1, float(state["time"])
+            if self.want_xdmf:       # after the flush: the sidecar never lists a frame the file lacks
+                if self.xdmf is None:
+                    self.xdmf = XdmfAppender(self.f, self.path)
+                else:
+                    self.xdmf.append(k, float(state["time"]))
 
     def write_series(self, time: float, values: dict):
+        with self._room():
+            self._write_series(time, values)
+
+    def _write_series(self, time: float, values: dict):
         s = self.f["series"]
         k = s["time"].shape[0]
         if not self.f.swmr_mode:
@@ -204,21 +340,51 @@ class RunWriter:
         s["time"][k] = time
 
     def set_attrs(self, **kw):
-        if self.f.swmr_mode:   # attributes cannot change in SWMR mode: reopen normally
-            self.f.close()
-            self.f = h5py.File(self.path, "a", libver=LIBVER)
-        for k, v in kw.items():
-            self.f.attrs[k] = json.dumps(v, default=json_default) if isinstance(v, (dict, list)) else v
-        self.f.flush()
+        if self.f is None:
+            return
+        with self._room():
+            if self.f.swmr_mode:   # attributes cannot change in SWMR mode: reopen normally
+                self.f.flush()     # a failure here raises; one in close() would crash HDF5
+                self._held = []
+                self.f.close()
+                self.f = h5py.File(self.path, "a", libver=LIBVER)
+            for k, v in kw.items():
+                self.f.attrs[k] = json.dumps(v, default=json_default) if isinstance(v, (dict, list)) else v
+            self.f.flush()
 
     def close(self):
+        """Close the file (and the reserve). After a NoRoom the sidecar is kept as appended where
+        rewriting it whole does not fit; a file that cannot be closed for lack of room is abandoned."""
         if self.xdmf is not None:
-            self.xdmf.close()
+            with self._room_ok():
+                self.xdmf.close()
             self.xdmf = None
-        if self.f:
-            if self.want_xdmf:
+        self._drop_reserve()
+        if self.f is None:
+            return
+        if self.fault is not None:
+            self.abandon()
+            return
+        if self.want_xdmf:
+            with self._room_ok():
                 write_xdmf(self.f, self.path)     # the whole sidecar, every frame with the final sizes
-            self._close_and_place()
+        try:
+            with self._room():
+                self._close_and_place()
+        except NoRoom:
+            self.abandon()
+            raise
+
+    @contextlib.contextmanager
+    def _room_ok(self):
+        """A write to the sidecar that may fail for lack of room without harm (its appended form stays)."""
+        try:
+            yield
+        except OSError as e:
+            if no_room_errno(e) is None:
+                raise
+            with contextlib.suppress(OSError):
+                os.unlink(sidecar_path(self.path) + ".tmp")
 
 
 def write_walls(f, walls: dict):
@@ -237,6 +403,11 @@ def open_run(path: str) -> h5py.File:
     """Open a run file read-only, also one left "open for writing" by a killed run: by SWMR read,
     else through a private copy with that mark cleared (the file itself is not touched); such a file
     is reported by an :class:`OpenForWriteWarning`. An OSError names ``path``, never the private copy."""
+    from .faults import DamagedRunFile, cut_damage, writers_of
+
+    cut = cut_damage(path)
+    if cut and not writers_of(path):     # never an HDF5 read past the end: a SWMR reader retries for minutes
+        raise DamagedRunFile(path, f"{cut}; 'taichi-dem repair {path}' keeps what reads")
     try:
         return h5py.File(path, "r")
     except FileNotFoundError:
@@ -281,23 +452,84 @@ def repair(path: str) -> dict:
     clear the "open for writing" mark (as ``h5clear -s``: h5py has no call for it, the superblock is
     rewritten with its checksum), drop a frame or series row whose time was never written (the
     time is written last) and frames after the first whose time is not finite and increasing, check
-    that the result opens plainly. Returns what it did and kept: cleared, frames, dropped_frames,
-    time (first, last), series_rows, dropped_series_rows, checkpoint ({step_count, time} or None).
-    Only for a file no run is writing any more."""
+    that every dataset of the result reads. Returns what it did and kept: cleared, frames,
+    dropped_frames, time (first, last), series_rows, dropped_series_rows, checkpoint ({step_count,
+    time} or None), damaged (None, or what is damaged).
+
+    A damaged file (cut short, or a part that does not read) is salvaged instead
+    (:mod:`.salvage`): what reads is copied into a new RUN.h5, the original kept as RUN.h5.damaged
+    (``original``; ``problems`` lists what was lost). Only for a file no run is writing any more."""
+    from .faults import cut_damage
+    from .salvage import READ_ERRORS, readable_copy, salvage
+
     tmp = path + ".repair.tmp"
-    shutil.copyfile(path, tmp)
+    damaged = cut_damage(path)
+    cleared = is_marked_open(path)
     try:
-        cleared = is_marked_open(tmp)
-        if cleared:
-            clear_open_mark(tmp)
-        with h5py.File(tmp, "a", libver=LIBVER) as f:
-            out = dict(cleared=cleared, **_trim(f))
-            out["checkpoint"] = latest_checkpoint(f)[1]
-        h5py.File(tmp, "r").close()
+        if damaged is None:
+            shutil.copyfile(path, tmp)
+            try:
+                out = _repair_plain(tmp, cleared)
+            except READ_ERRORS as e:
+                damaged = f"a part does not read ({str(e).splitlines()[0] if str(e) else type(e).__name__})"
+        if damaged is not None:
+            readable_copy(path, tmp)
+            if is_marked_open(tmp):
+                clear_open_mark(tmp)
+            saved = tmp + ".salvage"
+            try:
+                r = salvage(tmp, saved)
+            except BaseException:
+                with contextlib.suppress(OSError):
+                    os.unlink(saved)
+                raise
+            os.unlink(tmp)
+            tmp = saved
+            out = dict(cleared=cleared, frames=r["frames"], dropped_frames=r["frames_listed"] - r["frames"],
+                       time=r["time"], series_rows=r["series_rows"], dropped_series_rows=0,
+                       checkpoint=r["checkpoint"], problems=r["problems"], original=path + ".damaged")
+            if damaged.startswith("a part") and r["problems"]:
+                damaged = f"{len(r['problems'])} parts do not read, the first {r['problems'][0]}"
+            if cleared and damaged.startswith("cut") and not r["problems"] and _tail_only(path, tmp):
+                out.update(damaged=None, original=None, unwritten_end=damaged)   # a run stopped mid-write
+            else:
+                os.replace(path, path + ".damaged")
+                out["damaged"] = damaged
+        else:
+            out["damaged"] = None
     except BaseException:
-        os.unlink(tmp)
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
         raise
     os.replace(tmp, path)
+    return out
+
+
+def _read_whole(name, obj):
+    """visititems callback reading a dataset whole (None: go on visiting)."""
+    if isinstance(obj, h5py.Dataset):
+        obj[()]
+
+
+def _tail_only(path: str, salvaged: str) -> bool:
+    """Whether a file cut short lacks no more than a run's last flushes: the end a run stopped by a
+    full disk could not write (a reserve's worth and two frames), not a cut copy's."""
+    from .faults import superblock_eof
+
+    with h5py.File(salvaged, "r") as f:
+        n = int(f["particles/mass"].shape[0]) if "particles/mass" in f else 0
+    return superblock_eof(path) - os.path.getsize(path) <= RESERVE + 2 * frame_bytes(n, "f64")
+
+
+def _repair_plain(tmp: str, cleared: bool) -> dict:
+    """The repair of an undamaged file, in place on the copy ``tmp``; every dataset is read back."""
+    if cleared:
+        clear_open_mark(tmp)
+    with h5py.File(tmp, "a", libver=LIBVER) as f:
+        out = dict(cleared=cleared, **_trim(f))
+        out["checkpoint"] = latest_checkpoint(f)[1]
+    with h5py.File(tmp, "r") as f:
+        f.visititems(_read_whole)
     return out
 
 

@@ -28,6 +28,7 @@ one fewer). :func:`write_xdmf` writes the whole sidecar of a file (``taichi-dem 
 """
 from __future__ import annotations
 
+import errno
 import os
 
 import numpy as np
@@ -189,7 +190,12 @@ class XdmfAppender:
     def append(self, k: int, time: float):
         chunk = self.layout.frame(k, k + 1, time).encode()
         self.fh.seek(self.pos)
-        self.fh.write(chunk + TAIL.encode())   # one write: the file always ends in whole closing tags
+        data = chunk + TAIL.encode()
+        if self.fh.write(data) != len(data):   # one write: the file always ends in whole closing tags
+            self.fh.truncate(self.pos)         # a short write (disk full): back to the last whole frame
+            self.fh.seek(self.pos)
+            self.fh.write(TAIL.encode())
+            raise OSError(errno.ENOSPC, f"{os.strerror(errno.ENOSPC)}: {self.path}")
         self.fh.flush()
         self.pos += len(chunk)
 
