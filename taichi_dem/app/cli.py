@@ -350,11 +350,14 @@ def cmd_repair(args, scenes=None) -> int:
     from ..io import repair
     from ..io.xdmf import write_xdmf
 
-    from ..io.faults import check_not_busy
+    from ..io.faults import BusyRunFile, check_not_busy
 
     _require_hdf5(args.run)
     try:
         check_not_busy(args.run, "repair")
+    except BusyRunFile as e:
+        raise ParameterError(str(e)) from None
+    try:
         r = repair(args.run)
         with h5py.File(args.run, "r") as f:
             if "frames" not in f or "particles" not in f:
