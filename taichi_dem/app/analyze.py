@@ -129,8 +129,6 @@ def analyze_run(path: str, json_only: bool = False, plots: bool = True, window=N
 def phase_diagram(paths, out_png: str, json_only: bool = False) -> int:
     """The phase diagram of thesis Fig 3.13 from finished ``rods_periodic`` runs: one point per run at
     (peak E_K / U_R, peak E_K / U_V), coloured by its Vertical Ordering Ratio, labelled by preset."""
-    from taichi_dem.analysis.energy import phase_diagram_points
-
     rows = []
     for path in paths:
         try:
@@ -142,26 +140,12 @@ def phase_diagram(paths, out_png: str, json_only: bool = False) -> int:
             print(f"taichi-dem: error: {path} is not a finished rods_periodic run", file=sys.stderr)
             return 2
         cfg = json.loads(a["config"])
-        rows.append(dict(run=path, label=_phase_label(a, res, cfg),
-                         D=cfg["diameter"], L=cfg["length"], rho=cfg["density"], gamma=cfg["peak_acceleration"],
-                         seed=a.get("seed"), peak_ek=res["peak_fluctuant_energy"], vor=res["vor"],
-                         bottom_layers_mean_angle=res["bottom_layers_mean_angle"]))
-    labels = [r["label"] for r in rows]
-    for r in rows:   # seeds of one configuration: the seed tells their points apart
-        if labels.count(r["label"]) > 1:
-            r["label"] += f", seed {r['seed']}"
-    pts = phase_diagram_points([r["peak_ek"] for r in rows], np.array([r["D"] for r in rows]),
-                               np.array([r["L"] for r in rows]), np.array([r["rho"] for r in rows]),
-                               vor=[r["vor"] for r in rows], labels=[r["label"] for r in rows])
+        rows.append(phase_row(path, a.get("preset"), a.get("seed"), cfg, res))
     try:
-        fig = phase_figure(pts)
+        draw_phase_diagram(rows, out_png)
     except ImportError as e:
         print(f"taichi-dem: error: {e}", file=sys.stderr)
         return 2
-    fig.savefig(out_png, dpi=110)
-    for r, x, y, reg in zip(rows, pts["x"], pts["y"], pts["regime"]):
-        # recomputed from the configuration (D, L, rho) and the peak energy, not copied from the run
-        r["ek_over_ur"], r["ek_over_uv"], r["regime"] = float(x), float(y), str(reg)
     if json_only:
         print(json.dumps(dict(points=rows, plot=out_png)))
         return 0
@@ -171,6 +155,35 @@ def phase_diagram(paths, out_png: str, json_only: bool = False) -> int:
               f"{r['regime']}")
     print(f"wrote {out_png}")
     return 0
+
+
+def phase_row(run: str, preset, seed, cfg: dict, res: dict) -> dict:
+    """One point of the phase diagram: a rods_periodic run's configuration ``cfg`` and result ``res``
+    (its ``--json`` observables: peak_fluctuant_energy, vor, bottom_layers_mean_angle, sim_time)."""
+    return dict(run=run, label=_phase_label(dict(preset=preset), res, cfg), D=cfg["diameter"], L=cfg["length"],
+                rho=cfg["density"], gamma=cfg["peak_acceleration"], seed=seed, peak_ek=res["peak_fluctuant_energy"],
+                vor=res["vor"], bottom_layers_mean_angle=res["bottom_layers_mean_angle"])
+
+
+def draw_phase_diagram(rows: list, out_png: str) -> list:
+    """Fig 3.13 of :func:`phase_row` points into ``out_png``; adds ``ek_over_ur``, ``ek_over_uv`` and
+    ``regime`` to each row (recomputed from D, L, rho and the peak energy, not copied from the run) and
+    returns the rows. Seeds of one configuration get the seed in their label. ImportError without
+    matplotlib."""
+    from taichi_dem.analysis.energy import phase_diagram_points
+
+    labels = [r["label"] for r in rows]
+    for r in rows:   # seeds of one configuration: the seed tells their points apart
+        if labels.count(r["label"]) > 1:
+            r["label"] += f", seed {r['seed']}"
+    pts = phase_diagram_points([r["peak_ek"] for r in rows], np.array([r["D"] for r in rows]),
+                               np.array([r["L"] for r in rows]), np.array([r["rho"] for r in rows]),
+                               vor=[r["vor"] for r in rows], labels=[r["label"] for r in rows])
+    fig = phase_figure(pts)
+    fig.savefig(out_png, dpi=110)
+    for r, x, y, reg in zip(rows, pts["x"], pts["y"], pts["regime"]):
+        r["ek_over_ur"], r["ek_over_uv"], r["regime"] = float(x), float(y), str(reg)
+    return rows
 
 
 def doses(paths, out_png: str, json_only: bool = False) -> int:
@@ -201,10 +214,12 @@ def doses(paths, out_png: str, json_only: bool = False) -> int:
     return 0
 
 
-def ensemble(paths, window, json_only: bool = False) -> int:
+def ensemble_stats(paths, window) -> dict:
     """Repeated runs of one configuration (different seeds): each run's mean of every series over the
     window t0 < t <= t1 and, per series, the ensemble mean, sample standard deviation and standard error
-    (``analysis.series.ensemble_summary``). Runs of different scenes or configurations are refused."""
+    (``analysis.series.ensemble_summary``). Returns dict(scene, seeds, runs=[dict(run, seed, means)],
+    names, stats={series: summary}); ValueError (one line) for an unreadable run, a run too short for the
+    window, or runs of different scenes or configurations."""
     from taichi_dem.analysis.series import ensemble_summary
 
     runs = []
@@ -213,34 +228,40 @@ def ensemble(paths, window, json_only: bool = False) -> int:
             attrs, _, series, _ = _read(path)
             runs.append(dict(run=path, scene=attrs.get("scene"), config=json.loads(attrs.get("config", "{}")),
                              seed=attrs.get("seed"), means=_window_means(path, series, window)))
-    except (OSError, ValueError) as e:
-        print(f"taichi-dem: error: {e}", file=sys.stderr)
-        return 2
+    except OSError as e:
+        raise ValueError(str(e)) from None
     first = runs[0]
     for r in runs[1:]:
         if r["scene"] != first["scene"]:
-            print(f"taichi-dem: error: {r['run']} is a {r['scene']} run, {first['run']} a {first['scene']} run",
-                  file=sys.stderr)
-            return 2
+            raise ValueError(f"{r['run']} is a {r['scene']} run, {first['run']} a {first['scene']} run")
         diff = sorted(k for k in set(first["config"]) | set(r["config"])
                       if first["config"].get(k) != r["config"].get(k))
         if diff:
-            print(f"taichi-dem: error: {r['run']} and {first['run']} differ in {', '.join(diff)}: an ensemble "
-                  "is made of runs of one configuration (only the seed differs)", file=sys.stderr)
-            return 2
-    seeds = [r["seed"] for r in runs]
+            raise ValueError(f"{r['run']} and {first['run']} differ in {', '.join(diff)}: an ensemble "
+                             "is made of runs of one configuration (only the seed differs)")
+    names = [k for k in first["means"] if all(k in r["means"] for r in runs)]
+    return dict(scene=first["scene"], seeds=[r["seed"] for r in runs], runs=runs, names=names,
+                stats={k: ensemble_summary([r["means"][k] for r in runs]) for k in names})
+
+
+def ensemble(paths, window, json_only: bool = False) -> int:
+    """``analyze RUN... --window T0 T1``: :func:`ensemble_stats` printed (a table, or one JSON object)."""
+    try:
+        e = ensemble_stats(paths, window)
+    except ValueError as err:
+        print(f"taichi-dem: error: {err}", file=sys.stderr)
+        return 2
+    runs, names, stats, seeds = e["runs"], e["names"], e["stats"], e["seeds"]
     if len(set(map(str, seeds))) < len(seeds):
         print(f"taichi-dem: note: seeds repeat ({seeds}): the same seed gives the same run", file=sys.stderr)
-    names = [k for k in first["means"] if all(k in r["means"] for r in runs)]
-    stats = {k: ensemble_summary([r["means"][k] for r in runs]) for k in names}
     if not json_only:
-        print(f"{first['scene']}: {len(runs)} runs, seeds {seeds}, means over {window[0]:g} < t <= {window[1]:g} s")
+        print(f"{e['scene']}: {len(runs)} runs, seeds {seeds}, means over {window[0]:g} < t <= {window[1]:g} s")
         for k in names:
             s = stats[k]
             per_run = " ".join(f"{r['means'][k]:.4g}" for r in runs)
             print(f"{k:28s} {s['mean']:.4g} +- {s['std']:.2g} (sem {s['sem']:.2g}) {unit_of(k)}   runs: {per_run}")
         return 0
-    print(json.dumps(dict(scene=first["scene"], window=[float(window[0]), float(window[1])], seeds=seeds,
+    print(json.dumps(dict(scene=e["scene"], window=[float(window[0]), float(window[1])], seeds=seeds,
                           runs=[dict(run=r["run"], seed=r["seed"], **{f"{k}_mean": r["means"][k] for k in names})
                                 for r in runs],
                           ensemble=stats), default=_json_default))

@@ -337,6 +337,12 @@ def _one_line_warnings():
     warnings.showwarning = show
 
 
+def cmd_sweep(args, scenes) -> int:
+    from .sweep import cmd_sweep as sweep
+
+    return sweep(args, scenes)
+
+
 def _delegate(module: str, func: str):
     def run(argv) -> int:
         import importlib
@@ -434,6 +440,9 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--xdmf", action="store_true", help="write RUN.xdmf beside RUN.h5, pointing into its datasets")
     e.add_argument("--out", default=None, help="the sidecar's path (default: RUN.xdmf beside the run file)")
     e.add_argument("--json", action="store_true")
+    from .sweep import add_parser as add_sweep_parser
+
+    add_sweep_parser(sub)
     for name, (_, _, help_) in DELEGATED.items():
         sub.add_parser(name, help=help_, add_help=False)
     return p
@@ -457,10 +466,10 @@ def main(argv=None, registry=None) -> int:
         return 0
     handler = {"list": cmd_list, "show": cmd_show, "run": cmd_run, "bench": cmd_bench, "ibbm": cmd_ibbm,
                "analyze": cmd_analyze, "export": cmd_export,
-               "repair": cmd_repair}[args.command]
+               "repair": cmd_repair, "sweep": cmd_sweep}[args.command]
     try:
         scenes = None
-        if args.command in ("list", "show", "run", "bench"):
+        if args.command in ("list", "show", "run", "bench", "sweep"):
             scenes = as_registry(registry)
         return handler(args, scenes)
     except ParameterError as e:
