@@ -285,6 +285,8 @@ def run_serial(cases: list[dict], progress: ProgressLine) -> dict:
     for case in cases:
         progress.update(progress.skipped + len(rows), 1, failed)
         rows[case["name"]] = r = run_case(case)
+        if r["status"] == "interrupted":    # Ctrl-C (SIGINT) or SIGTERM: the run took its checkpoint; stop
+            raise KeyboardInterrupt
         failed += r["status"] != "ok"
     progress.update(progress.skipped + len(rows), 0, failed, force=True)
     return rows
