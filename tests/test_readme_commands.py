@@ -29,10 +29,14 @@ SMALLER = {   # README text -> what the test runs instead
                                                     "--expected 64 --json",
     "bench [--settle N] [--shake N] [--json]": "bench --settle 200 --shake 200 --json",
     "bench --n 100000 --steps 500": "bench --n 216 --steps 20 --warmup 50",
+    "--seeds 0-4 --grid friction=0.3,0.5 --out runs/mu": "--seeds 0-1 --grid friction=0.3,0.5 --duration 0.02 "
+                                                         "--workers 2 --out runs/mu",
+    "--table 3.2 --seeds 0-4 --out runs/t32": "--table 3.2 --preset Sim4_3g --preset Sim11_3g --duration 0.06 "
+                                              "--out runs/t32",
     "convergence impact [--json] [--out PNG]": "convergence impact --ns 10,20 --precisions f64 --json "
                                                "--out conv.png",
 }
-WRITERS = ("run", "render", "analyze", "convergence", "export", "repair")   # the commands that write files
+WRITERS = ("run", "render", "analyze", "convergence", "export", "repair", "sweep")   # the commands that write files
 NO_INPUT = (" rp1.h5", " s0.h5", " photo.jpg", "taichi-dem view ")   # a newcomer lacks these: exit 2
 # the case file of `run --config case.toml`, as a newcomer writes it after docs/config.md (a preset, so
 # that its runs are named apart from `run impact`'s: runs/impact-quick.h5, then -2)
@@ -73,7 +77,7 @@ def test_the_block_is_what_the_test_runs():
 def simulates(cmd: str) -> bool:
     """Whether a line steps or builds a scene (or reads a run file one wrote): the slow part."""
     reads_a_run = ".h5" in cmd and not any(s in cmd for s in NO_INPUT)
-    return cmd.split()[1] in ("run", "render", "bench", "convergence", "profile", "rod-angle") or reads_a_run
+    return cmd.split()[1] in ("run", "render", "bench", "convergence", "profile", "rod-angle", "sweep") or reads_a_run
 
 
 def run_line(cmd: str, cwd, attempt: int = 1):
