@@ -4,7 +4,8 @@ Top layer: it uses the engine, io and render, the scenes it is handed (:mod:`.re
 the installed ``taichi_dem.scenes`` entry points) and :mod:`analysis`. :mod:`.runner` runs a scene
 headless (:func:`run_scene`), :mod:`.context` is what a running scene sees (stepping to output times,
 particle accounting, signals), :mod:`.render_hook` renders during a run, :mod:`.analyze`,
-:mod:`.bench`, :mod:`.convergence` the commands of those names, :mod:`.commands` the commands that
+:mod:`.bench`, :mod:`.convergence` the commands of those names, :mod:`.sweep` (with
+:mod:`.sweep_tables`) ``taichi-dem sweep``, the cases of a table run on Dask, :mod:`.commands` the commands that
 read files (render, view, profile, rod-angle), :mod:`.cli` the argument parsing and exit codes.
 """
 from .bench import run_bench
