@@ -20,7 +20,7 @@ class Scene:
     drive: Callable | None = None         # custom run loop drive(ctx) (e.g. impact); default generic
     schedule: Callable | None = None      # schedule(values) -> {frames_every, series_every}: defaults (s)
     done: Callable | None = None          # done(sim, values, history) -> bool: the run may end early
-    sample_times: Callable | None = None  # sample_times(values) -> times (s) the series are also recorded at,
+    sample_times: Callable | None = None  # sample_times(values, duration) -> times (s) the series are also recorded at,
     #                                       exactly: an observable named for a time is taken at that time
     thesis: str = ""                  # thesis section
     count: Callable | None = None         # count(values) -> particles build() creates, without building:

@@ -118,7 +118,7 @@ def observables(sim, v: dict, history: dict) -> dict:
 PROBE_TIMES = (0.1, 0.2, 0.4)   # s: the peers' kinetic-energy probes (../shared/peers)
 
 
-def sample_times(v: dict) -> list:
+def sample_times(v: dict, duration: float | None = None) -> list:
     """The series are recorded exactly at the probe times and at the end of the pour, so that
     ``kinetic_energy_at_0.1s`` is the state at 0.100 s (not the nearest regular sample, 0.099 s)."""
     return [v["settle_time"], *PROBE_TIMES]

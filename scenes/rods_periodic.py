@@ -45,7 +45,8 @@ Chosen values the thesis does not give (all parameters):
 * ``vor_max_angle`` = 90 deg: the bound of the Vertical Ordering Ratio (the rods can stand upright in
   the periodic cell; ``analysis.rods.max_angle_in_layer`` gives tighter bounds for confined layers).
 * ``energy_cycles`` = 5 vibration periods at the end of the run, sampled ``energy_samples_per_cycle``
-  = 40 times each, for the peak of the mean fluctuant kinetic energy (eq 3.6).
+  = 40 times each (series samples scheduled there, :func:`sample_times`, so that a run resumes like any
+  other), for the peak of the mean fluctuant kinetic energy (eq 3.6).
 
 Series: ``mean_angle``, ``bottom_layers_mean_angle`` (deg; the lowest 2/8 of the rods, Fig 3.6),
 ``bed_height`` (m), ``fluctuant_energy`` (eq 3.6, J). Observables: the same at the end, ``vor``,
@@ -54,11 +55,11 @@ Series: ``mean_angle``, ``bottom_layers_mean_angle`` (deg; the lowest 2/8 of the
 """
 from __future__ import annotations
 
+import math
 
 import numpy as np
 
-from taichi_dem.analysis.energy import (classify_regime, mean_fluctuant_kinetic_energy, peak_fluctuant_energy,
-                             potential_barriers)
+from taichi_dem.analysis.energy import classify_regime, peak_fluctuant_energy, potential_barriers
 from taichi_dem.analysis.rods import vertical_ordering_ratio
 from taichi_dem.engine.model import Model, Particles
 from taichi_dem.engine.params import Param
@@ -153,27 +154,38 @@ def _barriers(v):
     return potential_barriers(v["diameter"], v["length"], v["density"])
 
 
-def drive(ctx) -> dict:
-    """The generic run, with the last ``energy_cycles`` periods sampled densely for the peak of eq 3.6."""
-    sim, v = ctx.sim, ctx.values
+def energy_window(v: dict, t_end: float):
+    """(t0, T): the last ``energy_cycles`` periods T of a run ending at t_end (s), not before the shaking."""
     T = 1.0 / v["frequency"]
-    t_end = ctx.duration
-    t0 = max(v["settle_time"], t_end - v["energy_cycles"] * T)
-    if t_end <= t0 + sim.dt:
-        ctx.advance_to(t_end)
+    return max(v["settle_time"], t_end - v["energy_cycles"] * T), T
+
+
+def sample_times(v: dict, duration: float | None = None) -> list:
+    """The series are also recorded ``energy_samples_per_cycle`` times a period over the last
+    ``energy_cycles`` periods of the run (the peak of eq 3.6 is read from them); ``duration``: the run's
+    end (s), default settle_time + shake_time."""
+    t_end = v["settle_time"] + v["shake_time"] if duration is None else float(duration)
+    t0, T = energy_window(v, t_end)
+    step = T / v["energy_samples_per_cycle"]
+    n = int(math.floor((t_end - t0) / step + 1e-9))
+    return [t0 + k * step for k in range(n + 1)] + [t_end] if t_end > t0 else []
+
+
+def _energy_observables(v: dict, history: dict, dt: float) -> dict:
+    """The peak of eq 3.6 from the series samples scheduled by :func:`sample_times` for a run ending at
+    the last sample (the regular samples between them left out: the peak depends on the sampling), the
+    barriers of eq 3.3-3.4 and the regime of §3.7."""
+    t = np.asarray(history.get("time", ()), float)
+    if not len(t):
         return dict(peak_fluctuant_energy=float("nan"))
-    ctx.advance_to(t0)
-    m = sim.model.particles.mass
-    times, ek = [], []
-    k = 0
-    while True:
-        times.append(sim.time)
-        ek.append(mean_fluctuant_kinetic_energy(sim.read()["velocity"], m))
-        if sim.time >= t_end - 0.5 * sim.dt:
-            break
-        k += 1
-        ctx.advance_to(min(t0 + k * T / v["energy_samples_per_cycle"], t_end))
-    peak = peak_fluctuant_energy(np.array(times), np.array(ek), period=T)
+    want = np.unique(sample_times(v, float(t[-1])))
+    k = np.clip(np.searchsorted(t, want), 1, max(len(t) - 1, 1))
+    k = np.where(np.abs(t[k - 1] - want) < np.abs(t[k] - want), k - 1, k) if len(t) > 1 else np.zeros_like(k)
+    sel = np.unique(k[np.abs(t[k] - want) <= 0.5 * dt])
+    if len(sel) < 2:
+        return dict(peak_fluctuant_energy=float("nan"))
+    T = 1.0 / v["frequency"]
+    peak = peak_fluctuant_energy(t[sel], np.asarray(history["fluctuant_energy"], float)[sel], period=T)
     b = _barriers(v)
     x, y = peak / float(b["U_R"]), peak / float(b["U_V"])
     return dict(peak_fluctuant_energy=peak, U_R=float(b["U_R"]), U_H=float(b["U_H"]), U_V=float(b["U_V"]),
@@ -184,6 +196,7 @@ def observables(sim, v: dict, history: dict) -> dict:
     out = series(sim, v)
     out["vor"] = vertical_ordering_ratio(out["bottom_layers_mean_angle"], v["vor_max_angle"])
     out["period"] = period(v)
+    out.update(_energy_observables(v, history, sim.dt))
     idx = shake_window(history, v["settle_time"])
     if len(idx):
         k = int(idx[0])
@@ -195,4 +208,4 @@ def observables(sim, v: dict, history: dict) -> dict:
 SCENE = Scene(name="rods_periodic",
               summary="256 rods from a horizontal lattice in a laterally periodic vibrated cell: ordering vs L, Gamma",
               params=PARAMS, presets=PRESETS, build=build, duration=lambda v: v["settle_time"] + v["shake_time"],
-              observables=observables, series=series, drive=drive, thesis="§3.4-3.7, Table 3.2")
+              observables=observables, series=series, sample_times=sample_times, thesis="§3.4-3.7, Table 3.2")

@@ -65,7 +65,7 @@ class RunContext:
         self.next_checkpoint = checkpoint_every if checkpoint_every else math.inf
         self.left_time = np.full(sim.n, np.nan)
         self.left_position = np.full((sim.n, 3), np.nan)
-        times = scene.sample_times(values) if getattr(scene, "sample_times", None) is not None else ()
+        times = scene.sample_times(values, duration) if getattr(scene, "sample_times", None) is not None else ()
         self.sample_times = sorted(float(t) for t in times)   # series also recorded exactly then (s)
         self.stop = None                 # a StopSignals: its signum is set by the signal handler
         self.done = False                # the scene's done() said the run has reached its end
