@@ -132,7 +132,7 @@ def test_sidecar_written_while_the_file_is_open_lists_only_flushed_frames(tmp_pa
     (read while the writer still holds the file, through a copy with its open mark cleared)."""
     import shutil
 
-    from taichi_dem.io.runfile import clear_open_mark
+    from taichi_dem.io.superblock import clear_open_mark
 
     m = walled_model(5)
     path = str(tmp_path / "live.h5")

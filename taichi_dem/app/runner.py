@@ -42,18 +42,18 @@ class RunComplete(Exception):
 def _resume_setup(path: str, duration, checkpoint_every, scenes):
     """Scene, values, seed, options and the checkpoint to continue from, read from a run file."""
     from ..io import is_marked_open, repair
-    from ..io.runfile import _read_whole
+    from ..io.repair import read_whole
     from ..io.faults import DamagedRunFile, cut_damage
     from ..io.salvage import READ_ERRORS
 
     cut = cut_damage(path)
     if cut:
-        from ..io.runfile import _tail_only
+        from ..io.repair import tail_only
         from ..io.salvage import survey
 
         sv = survey(path)
         try:
-            mid_write = is_marked_open(path) and not sv["problems"] and _tail_only(path, sv["copy"])
+            mid_write = is_marked_open(path) and not sv["problems"] and tail_only(path, sv["copy"])
         finally:
             os.unlink(sv["copy"])
         if not mid_write:
@@ -69,7 +69,7 @@ def _resume_setup(path: str, duration, checkpoint_every, scenes):
             if slot is None:
                 raise ParameterError(f"--resume {path}: the file holds no complete checkpoint")
             extra = get_json(f["checkpoint"][slot], "extra")
-            f["checkpoint"][slot].visititems(_read_whole)   # every part reads
+            f["checkpoint"][slot].visititems(read_whole)   # every part reads
             stored = a.get("result")
     except DamagedRunFile as e:
         raise ParameterError(_damaged_line(path, e.what.split("; 'taichi-dem repair")[0])) from None

@@ -21,7 +21,7 @@ orders its metadata writes so that the file on disk is consistent after every fl
 after every frame. A ``kill -9`` at any moment leaves a file holding every frame flushed before it
 (or, before the first frame, no ``RUN.h5`` at all). Such a file is still marked "open for writing"
 in its superblock: :func:`open_run` opens it anyway (SWMR read, else a copy with the mark cleared)
-and :func:`repair` clears the mark in place (``run --resume`` does). A checkpoint slot is marked
+and :func:`.repair.repair` clears the mark in place (``run --resume`` does). A checkpoint slot is marked
 incomplete before it is rewritten, so one of the two is always whole.
 
 No room (:mod:`.faults`): a write that fails for lack of space raises :class:`~.faults.NoRoom`
@@ -49,6 +49,7 @@ import numpy as np
 from .. import __version__
 from .checkpoint import checkpoint_info, json_default, put_json, save_checkpoint
 from .faults import NoRoom, no_room_errno
+from .superblock import clear_open_mark, is_marked_open
 from .xdmf import XdmfAppender, sidecar_path, write_xdmf
 
 FORMAT = "taichi-dem/1"   # the run-file contract of SPEC §5; bump on an incompatible change
@@ -216,6 +217,8 @@ class RunWriter:
         try:
             self.f = h5py.File(path, "a", libver=LIBVER)
         except OSError:
+            from .repair import repair
+
             repair(path)
             self.f = h5py.File(path, "a", libver=LIBVER)
         self.n = int(self.f["particles/mass"].shape[0])
@@ -441,176 +444,6 @@ def open_run(path: str) -> h5py.File:
         raise OSError(f"{path}: {str(e).replace(tmp, path)}") from None
     finally:
         os.unlink(tmp)
-
-
-def is_marked_open(path: str) -> bool:
-    """Whether the file's superblock (version 2/3) says "open for writing" (h5clear's status flags)."""
-    try:
-        with open(path, "rb") as fh:
-            head = fh.read(12)
-    except OSError:
-        return False
-    return head[:8] == b"\x89HDF\r\n\x1a\n" and len(head) == 12 and head[8] in (2, 3) and head[11] != 0
-
-
-def repair(path: str) -> dict:
-    """Make a run file left by a killed run whole for every reader, on a copy that then replaces it:
-    clear the "open for writing" mark (as ``h5clear -s``: h5py has no call for it, the superblock is
-    rewritten with its checksum), drop a frame or series row whose time was never written (the
-    time is written last) and frames after the first whose time is not finite and increasing, check
-    that every dataset of the result reads. Returns what it did and kept: cleared, frames,
-    dropped_frames, time (first, last), series_rows, dropped_series_rows, checkpoint ({step_count,
-    time} or None), damaged (None, or what is damaged).
-
-    A damaged file (cut short, or a part that does not read) is salvaged instead
-    (:mod:`.salvage`): what reads is copied into a new RUN.h5, the original kept as RUN.h5.damaged
-    (``original``; ``problems`` lists what was lost). Only for a file no run is writing any more."""
-    from .faults import cut_damage
-    from .salvage import READ_ERRORS, readable_copy, salvage
-
-    tmp = path + ".repair.tmp"
-    damaged = cut_damage(path)
-    cleared = is_marked_open(path)
-    try:
-        if damaged is None:
-            shutil.copyfile(path, tmp)
-            try:
-                out = _repair_plain(tmp, cleared)
-            except READ_ERRORS as e:
-                damaged = f"a part does not read ({str(e).splitlines()[0] if str(e) else type(e).__name__})"
-        if damaged is not None:
-            readable_copy(path, tmp)
-            if is_marked_open(tmp):
-                clear_open_mark(tmp)
-            saved = tmp + ".salvage"
-            try:
-                r = salvage(tmp, saved)
-            except BaseException:
-                with contextlib.suppress(OSError):
-                    os.unlink(saved)
-                raise
-            os.unlink(tmp)
-            tmp = saved
-            out = dict(cleared=cleared, frames=r["frames"], dropped_frames=r["frames_listed"] - r["frames"],
-                       time=r["time"], series_rows=r["series_rows"], dropped_series_rows=0,
-                       checkpoint=r["checkpoint"], problems=r["problems"], original=path + ".damaged")
-            if damaged.startswith("a part") and r["problems"]:
-                damaged = f"{len(r['problems'])} parts do not read, the first {r['problems'][0]}"
-            if cleared and damaged.startswith("cut") and not r["problems"] and _tail_only(path, tmp):
-                out.update(damaged=None, original=None, unwritten_end=damaged)   # a run stopped mid-write
-            else:
-                os.replace(path, path + ".damaged")
-                out["damaged"] = damaged
-        else:
-            out["damaged"] = None
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
-    os.replace(tmp, path)
-    return out
-
-
-def _read_whole(name, obj):
-    """visititems callback reading a dataset whole (None: go on visiting)."""
-    if isinstance(obj, h5py.Dataset):
-        obj[()]
-
-
-def _tail_only(path: str, salvaged: str) -> bool:
-    """Whether a file cut short lacks no more than a run's last flushes: the end a run stopped by a
-    full disk could not write (a reserve's worth and two frames), not a cut copy's."""
-    from .faults import superblock_eof
-
-    with h5py.File(salvaged, "r") as f:
-        n = int(f["particles/mass"].shape[0]) if "particles/mass" in f else 0
-    return superblock_eof(path) - os.path.getsize(path) <= RESERVE + 2 * frame_bytes(n, "f64")
-
-
-def _repair_plain(tmp: str, cleared: bool) -> dict:
-    """The repair of an undamaged file, in place on the copy ``tmp``; every dataset is read back."""
-    if cleared:
-        clear_open_mark(tmp)
-    with h5py.File(tmp, "a", libver=LIBVER) as f:
-        out = dict(cleared=cleared, **_trim(f))
-        out["checkpoint"] = latest_checkpoint(f)[1]
-    with h5py.File(tmp, "r") as f:
-        f.visititems(_read_whole)
-    return out
-
-
-def _trim(f) -> dict:
-    """Cut /frames and /series to the rows whose time is there and in order (see :func:`repair`)."""
-    out = {}
-    for gname, key in (("frames", "frames"), ("series", "series_rows")):
-        g = f.get(gname)
-        if g is None or "time" not in g:
-            out[key], out["dropped_" + key] = 0, 0
-            continue
-        t = g["time"][()]
-        ok = np.isfinite(t) & np.concatenate([[True], np.diff(t) > 0])
-        keep = int(np.argmin(ok)) if not ok.all() else len(t)
-        longest = max([ds.shape[0] for ds in g.values()] + [0])
-        for ds in g.values():
-            if ds.shape[0] > keep:
-                ds.resize(keep, axis=0)
-        out[key], out["dropped_" + key] = keep, longest - keep
-        if gname == "frames":
-            out["time"] = [float(t[0]), float(t[keep - 1])] if keep else None
-    return out
-
-
-def clear_open_mark(path: str):
-    """Zero the file consistency flags of a version 2/3 superblock and fix its checksum, in place."""
-    with open(path, "r+b") as fh:
-        head = bytearray(fh.read(12))
-        if head[:8] != b"\x89HDF\r\n\x1a\n" or head[8] not in (2, 3):
-            raise OSError(f"{path}: not an HDF5 file with a version 2/3 superblock")
-        size = 12 + 4 * head[9]            # 4 addresses of size-of-offsets bytes, then the checksum
-        fh.seek(0)
-        sb = bytearray(fh.read(size))
-        sb[11] = 0
-        fh.seek(0)
-        fh.write(bytes(sb) + _lookup3(bytes(sb)).to_bytes(4, "little"))
-
-
-def _rot(x, k):
-    return ((x << k) | (x >> (32 - k))) & 0xFFFFFFFF
-
-
-def _lookup3(data: bytes, initval: int = 0) -> int:
-    """Bob Jenkins' lookup3 ``hashlittle``, the checksum of HDF5 metadata."""
-    m = 0xFFFFFFFF
-    n = len(data)
-    a = b = c = (0xDEADBEEF + n + initval) & m
-    i = 0
-
-    def w(j):
-        return int.from_bytes(data[j:j + 4], "little")
-    while n > 12:
-        a, b, c = (a + w(i)) & m, (b + w(i + 4)) & m, (c + w(i + 8)) & m
-        a = (a - c) & m; a ^= _rot(c, 4); c = (c + b) & m     # noqa: E702
-        b = (b - a) & m; b ^= _rot(a, 6); a = (a + c) & m     # noqa: E702
-        c = (c - b) & m; c ^= _rot(b, 8); b = (b + a) & m     # noqa: E702
-        a = (a - c) & m; a ^= _rot(c, 16); c = (c + b) & m    # noqa: E702
-        b = (b - a) & m; b ^= _rot(a, 19); a = (a + c) & m    # noqa: E702
-        c = (c - b) & m; c ^= _rot(b, 4); b = (b + a) & m     # noqa: E702
-        n -= 12
-        i += 12
-    if n == 0:
-        return c
-    tail = data[i:i + n].ljust(12, b"\0")
-    a = (a + int.from_bytes(tail[0:4], "little")) & m
-    b = (b + int.from_bytes(tail[4:8], "little")) & m
-    c = (c + int.from_bytes(tail[8:12], "little")) & m
-    c ^= b; c = (c - _rot(b, 14)) & m     # noqa: E702
-    a ^= c; a = (a - _rot(c, 11)) & m     # noqa: E702
-    b ^= a; b = (b - _rot(a, 25)) & m     # noqa: E702
-    c ^= b; c = (c - _rot(b, 16)) & m     # noqa: E702
-    a ^= c; a = (a - _rot(c, 4)) & m      # noqa: E702
-    b ^= a; b = (b - _rot(a, 14)) & m     # noqa: E702
-    c ^= b; c = (c - _rot(b, 24)) & m     # noqa: E702
-    return c
 
 
 def read_run(path: str) -> dict:

@@ -220,7 +220,7 @@ def survey(path: str) -> dict:
     os.close(fd)
     try:
         cut = readable_copy(path, a)
-        from .runfile import clear_open_mark, is_marked_open
+        from .superblock import clear_open_mark, is_marked_open
 
         if is_marked_open(a):
             clear_open_mark(a)
