@@ -117,3 +117,24 @@ def test_queued_launches_equal_one_launch_at_a_time_bit_for_bit(steps_per_launch
     a, b = out
     assert a.rebuilds >= 4
     assert _assert_same(a, b)                     # with loaded springs
+
+
+def test_a_barrier_that_waits_too_long_stops_the_run_in_one_line(tmp_path):
+    """A worker of the persistent kernel that waits at a barrier past its spin limit stops the launch:
+    the run ends with exit code 3 and one line that says what to do, instead of spinning for ever.
+    The limit is set so low here (20 spins: the other worker is still busy with its blocks) that the
+    first barriers wait past it; the default (4e9 spins) is tens of seconds."""
+    import os
+    import subprocess
+    import sys
+
+    env = dict(os.environ, TAICHI_DEM_BARRIER_SPINS="20", TAICHI_DEM_THREADS="2")   # 576 spheres: not serial
+    r = subprocess.run([sys.executable, "-m", "taichi_dem", "run", "bed", "--preset", "quick", "--set", "n_z=36",
+                        "--threads", "2", "--duration", "0.02", "--out", str(tmp_path / "b.h5"), "--quiet"],
+                       env=env, capture_output=True, text=True, timeout=300)
+    if "did not run the step workers concurrently" in r.stderr or (os.cpu_count() or 1) < 2:
+        pytest.skip("the persistent kernel needs two workers running at once (launch path here)")
+    lines = [ln for ln in r.stderr.splitlines() if ln.startswith("taichi-dem")]
+    assert r.returncode == 3, r.stderr
+    assert len(lines) == 1 and "did not all reach a barrier" in lines[0] and "--threads 1" in lines[0], r.stderr
+    assert "Traceback" not in r.stderr

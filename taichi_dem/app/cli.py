@@ -13,6 +13,7 @@ import os
 import sys
 
 from ..engine.params import ParameterError, describe, parse_set
+from ..engine.errors import WorkersStalled
 from .registry import as_registry
 from .picture_args import add_picture_args
 
@@ -571,6 +572,8 @@ def main(argv=None, registry=None) -> int:
     except FileExistsError as e:
         return _err(str(e))
     except FloatingPointError as e:
+        return _err(f"simulation stopped: {e}", 3)
+    except WorkersStalled as e:
         return _err(f"simulation stopped: {e}", 3)
     except KeyboardInterrupt:
         return _err("interrupted", 130)

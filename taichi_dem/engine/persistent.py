@@ -30,6 +30,24 @@ import taichi as ti
 CHUNK = 512    # iterations per pool thread of the outer loop: Taichi's smallest static chunk
 BLOCK = 64     # particles per work block (see PersistentStepMixin.grab)
 PROBE_SPINS = 200_000_000   # a worker waits this long (~0.5 s) for the others in the set-up probe
+# a worker waits this many spins (about 10-60 s) at a barrier for the others before it gives up and the
+# launch stops with WorkersStalled: a pool thread that never comes (descheduled for good) fails loudly
+BARRIER_SPINS = 4_000_000_000
+
+
+def stalled_message(workers: int, spins: int, step: int) -> str:
+    return (f"the {workers} step workers did not all reach a barrier within {spins:.3g} spins at step {step} "
+            "(a pool thread that does not run: a machine oversubscribed with other work?); the state is no "
+            "longer consistent: rerun from the last checkpoint with --threads 1, or TAICHI_DEM_PERSISTENT=0 "
+            "(one kernel launch per step, no barriers)")
+
+
+def barrier_spins() -> int:
+    """The barrier's spin limit: ``TAICHI_DEM_BARRIER_SPINS`` or :data:`BARRIER_SPINS`."""
+    try:
+        return max(1, int(os.environ.get("TAICHI_DEM_BARRIER_SPINS", BARRIER_SPINS)))
+    except ValueError:
+        return BARRIER_SPINS
 
 
 def persistent_wanted(arch_is_cpu: bool, requested: bool | None) -> bool:
@@ -49,13 +67,20 @@ class PersistentStepMixin:
     @ti.func
     def barrier(self, w, nbar):
         """Wait until every worker has reached barrier number nbar + 1; returns nbar + 1. Worker 0 then
-        zeroes the block counters of the phase after next (their last users have all arrived here)."""
+        zeroes the block counters of the phase after next (their last users have all arrived here).
+        A worker that has waited ``barrier_spins`` spins marks the launch stalled, and every waiting
+        worker leaves once it is marked (:meth:`_run_steps` then stops with code 5)."""
         nbar += 1
         if ti.static(self.workers > 1):
             ti.atomic_add(self.sync[None], 1)
             target = nbar * ti.static(self.workers)
+            k = ti.i64(0)
             while ti.atomic_or(self.sync[None], 0) < target:
-                pass
+                k += 1
+                if k >= ti.i64(ti.static(self.barrier_spins)):
+                    ti.atomic_or(self.stalled[None], 1)
+                if ti.atomic_or(self.stalled[None], 0) != 0:
+                    break
         if w == 0:
             for g in ti.static(range(self.n_segments)):
                 self.work[(nbar + 1) % 2, g] = 0
@@ -110,8 +135,10 @@ class PersistentStepMixin:
         """Up to ``max_steps`` steps from buffer b and list copy c, rebuilding the lists inside (and
         before the first step if ``rebuild_first``). Returns (steps done, list copy in use, stop
         code, rebuilds): stop 0 done, 2 non-finite value, 3 lists over capacity (that rebuild not
-        done: the host grows the store), 4 one-sided entries."""
+        done: the host grows the store), 4 one-sided entries, 5 the workers stalled at a barrier (the
+        state is then inconsistent)."""
         self.sync[None] = 0
+        self.stalled[None] = 0
         for g in ti.static(range(self.n_segments)):
             self.work[0, g] = 0
             self.work[1, g] = 0
@@ -158,6 +185,9 @@ class PersistentStepMixin:
                             stop = 2
                         elif fl == 1:
                             need = 1
+                    if ti.atomic_or(self.stalled[None], 0) != 0:
+                        stop = 5
+                        need = 0
                 if w == 0:
                     self.run_info[0] = s
                     self.run_info[1] = cc

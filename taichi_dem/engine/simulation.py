@@ -40,12 +40,13 @@ from .canister_walls import CanisterWallsMixin
 from .cells import CellGrid, NeighbourStore
 from .container import ContainerMixin
 from .diagnostics import DiagnosticsMixin, RunawayError  # noqa: F401  (re-exported)
+from .errors import WorkersStalled
 from .geometry import PARALLEL_SIN2
 from .integrate import is_finite, quat_axis, quat_rotate, symmetric_top_omega
 from .model import Model
 from .neighbours import CapacityError, NeighbourListsMixin  # noqa: F401  (re-exported)
 from .pairs import PairContactsMixin
-from .persistent import PersistentStepMixin, persistent_wanted
+from .persistent import PersistentStepMixin, barrier_spins, persistent_wanted, stalled_message
 from .readout import ReadoutMixin
 from .state import State
 
@@ -56,7 +57,7 @@ class Simulation(PairContactsMixin, NeighbourListsMixin, PersistentStepMixin, Co
     """A :class:`Model` on Taichi fields. Call :func:`taichi_dem.engine.runtime.init` first."""
 
     # fields rewritten before they are read (the step kernels' counters and flags): not in checkpoints
-    SCRATCH = ("halt", "probe_fail", "run_info", "steps_run", "sync", "work", *ReadoutMixin.READOUT_FIELDS)
+    SCRATCH = ("halt", "probe_fail", "run_info", "stalled", "steps_run", "sync", "work", *ReadoutMixin.READOUT_FIELDS)
     # how this process runs the steps (backend, threads), not the state: a checkpoint written on one
     # backend resumes on another with the choices of the one it resumes on
     HOW_IT_RUNS = ("launch_batch", "max_steps_per_launch", "n_segments", "persistent", "serial",
@@ -127,6 +128,8 @@ class Simulation(PairContactsMixin, NeighbourListsMixin, PersistentStepMixin, Co
         self.max_steps_per_launch = int(min(20000, max(16, 2_000_000 // max(1, self.n))))   # ~1 s
         self.sync = ti.field(ti.i32, shape=())
         self.probe_fail = ti.field(ti.i32, shape=())
+        self.stalled = ti.field(ti.i32, shape=())        # persistent kernel: a barrier waited too long
+        self.barrier_spins = barrier_spins()
         self.run_info = ti.field(ti.i32, shape=4)
         self.n_segments = (self.workers + 1) // 2   # persistent kernel: blocks shared by worker pairs
         self.work = ti.field(ti.i64, shape=(2, self.n_segments))   # its block counters, per phase parity
@@ -431,6 +434,8 @@ class Simulation(PairContactsMixin, NeighbourListsMixin, PersistentStepMixin, Co
             self.step_count += s
             self.time = self.step_count * self.dt + self.time_origin
             done += s
+            if stop == 5:
+                raise WorkersStalled(stalled_message(self.workers, self.barrier_spins, self.step_count))
             if stop == 2:
                 raise FloatingPointError(self._nonfinite_message())
             if stop == 3:          # the lists outgrew the store: the host rebuild grows it
