@@ -59,15 +59,31 @@ class PairContactsMixin:
         torque on body 1 (i). Body 1's centre, half shaft, velocity, spin, the velocity and spin of its
         last step (:meth:`step_velocities`), radius and mass come from the caller, read once for all of
         i's pairs."""
-        x2, y1, y2 = self.pair_points_from(x1, a1, j, b)
         r2 = self.state.radius[j]
-        dv = y2 - y1
         reach = 1.05 * (r1 + r2)
+        x2 = x1 + self.min_image(self.state.pos[b, j] - x1)
+        y1 = x1
+        y2 = x2
+        leave = 2.25 * reach * reach     # a pair apart by less than this (squared) has its spring reset
+        if ti.static(self.has_rods):
+            # bounding spheres first: the closest shaft points are no nearer than the centres less both
+            # half shafts, so a pair farther apart than that and the reach cannot touch (most listed pairs):
+            # its d2 below is the centres' distance
+            hsum = self.state.half_shaft[i] + self.state.half_shaft[j]
+            dc = x2 - x1
+            if dc.dot(dc) > (hsum + reach) * (hsum + reach):
+                leave = (hsum + 1.5 * reach) * (hsum + 1.5 * reach)
+            else:
+                a2 = self.state.shaft[b, j]
+                s, t = segment_closest_params(x1, a1, x2, a2, ti.static(self.parallel_sin2))
+                y1 = x1 + s * a1
+                y2 = x2 + t * a2
+        dv = y2 - y1
         d2 = dv.dot(dv)
         ov = -1.0
         f1 = ti.Vector([0.0, 0.0, 0.0])
         t1 = ti.Vector([0.0, 0.0, 0.0])
-        touching = d2 < reach * reach
+        touching = d2 < reach * reach    # culled: d2 is the centres' distance, beyond the reach
         un = ti.Vector([0.0, 0.0, 1.0])   # coincident shafts: push apart along z, deterministic
         v2 = ti.Vector([0.0, 0.0, 0.0])
         if touching:
@@ -105,8 +121,9 @@ class PairContactsMixin:
             t1 = (cp - x1).cross(f1)
         else:
             nb.result[i, k][6] = -1.0
-            if d2 < 2.25 * reach * reach:
-                # leaving: a pair that touched cannot get this far apart in one step
+            if d2 < leave:
+                # leaving: a pair that touched cannot get this far apart in one step (for a pair culled
+                # by its bounding spheres, d2 and leave are the centres' distance and its bound)
                 nb.xi[c, i, k] = ti.Vector([0.0, 0.0, 0.0])
         return f1, t1
 
