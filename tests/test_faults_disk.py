@@ -72,6 +72,24 @@ def test_file_size_limit_stops_the_run_with_one_line_and_keeps_every_frame(tmp_p
     assert t_ckpt <= t_k
 
 
+def test_no_room_before_the_first_frame_is_one_line_and_leaves_no_file(tmp_path):
+    """A limit below what the file needs before its first frame (the model, the reserve): the write fails
+    while h5py frees a handle, before taichi-dem sees an error; h5py's report of it (a traceback through
+    sys.excepthook and "Exception ignored in ... __dealloc__") is not printed, only the one line."""
+    out = tmp_path / "early.h5"
+
+    def limit():
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (700_000, 700_000))
+    p = run_cli([*RUN, "--out", str(out)], preexec=limit)
+    assert p.returncode == 4, p.stderr
+    assert "Traceback" not in p.stderr and "Exception ignored" not in p.stderr, p.stderr
+    errors = [ln for ln in p.stderr.splitlines() if ln.startswith("taichi-dem: error:")]
+    assert errors == [f"taichi-dem: error: file size limit reached writing {out} before the first frame: nothing "
+                      "kept; raise the file-size limit (ulimit -f) and run again"], p.stderr
+    assert not os.path.exists(out) and not os.path.exists(str(out) + ".part")
+
+
 @pytest.mark.slow        # a run to a full disk and a resume (~1 min here); the size-limit test always runs
 def test_full_disk_keeps_final_checkpoint_closes_the_file_and_resumes(tmp_path):
     small = tmp_path / "small"

@@ -46,24 +46,39 @@ class NoRoom(OSError):
         self.path, self.frames, self.time, self.checkpoint = path, frames, time, checkpoint
         self.reason = NO_ROOM.get(err, os.strerror(err))
         self.advice = ADVICE.get(err, "free space")
-        _quiet_dealloc()
+        quiet_no_room_reports()
 
 
-def _quiet_dealloc():
-    """From the first NoRoom on, h5py's "Exception ignored in ... __dealloc__" reports of handles that
-    could not write their data for lack of room are not printed (the one line tells the fault)."""
+def quiet_no_room_reports():
+    """h5py's reports of handles that could not write their data for lack of room, as they are freed,
+    are not printed (the one line of :class:`NoRoom` tells the fault). Cython prints such a report in
+    two parts: the traceback through ``sys.excepthook``, then "Exception ignored in ... __dealloc__"
+    through ``sys.unraisablehook``; both hooks get a filter that drops these and passes on the rest.
+    Installed when a run file is opened for writing (a write can fail in a deallocation before any
+    :class:`NoRoom` is raised) and again by NoRoom; idempotent."""
     import sys
 
-    shown = sys.unraisablehook
-    if getattr(shown, "no_room_quiet", False):
-        return
+    def from_dealloc(tb) -> bool:
+        while tb is not None and tb.tb_next is not None:
+            tb = tb.tb_next
+        return tb is not None and "_objects.pyx" in tb.tb_frame.f_code.co_filename
 
-    def hook(u):
-        if no_room_errno(u.exc_value) is not None and "dealloc" in repr(getattr(u, "object", "")).lower():
-            return
-        shown(u)
-    hook.no_room_quiet = True
-    sys.unraisablehook = hook
+    shown = sys.unraisablehook
+    if not getattr(shown, "no_room_quiet", False):
+        def hook(u):
+            if no_room_errno(u.exc_value) is not None and "dealloc" in repr(getattr(u, "object", "")).lower():
+                return
+            shown(u)
+        hook.no_room_quiet = True
+        sys.unraisablehook = hook
+    told = sys.excepthook
+    if not getattr(told, "no_room_quiet", False):
+        def excepthook(kind, value, tb):
+            if no_room_errno(value) is not None and from_dealloc(tb):
+                return
+            told(kind, value, tb)
+        excepthook.no_room_quiet = True
+        sys.excepthook = excepthook
 
 
 class DamagedRunFile(OSError):

@@ -48,7 +48,7 @@ import numpy as np
 
 from .. import __version__
 from .checkpoint import checkpoint_info, json_default, put_json, save_checkpoint
-from .faults import NoRoom, no_room_errno
+from .faults import NoRoom, no_room_errno, quiet_no_room_reports
 from .superblock import clear_open_mark, is_marked_open
 from .xdmf import XdmfAppender, sidecar_path, write_xdmf
 
@@ -84,6 +84,7 @@ class RunWriter:
         os.makedirs(d, exist_ok=True)
         self.path = path
         self.xdmf, self.want_xdmf = None, xdmf
+        quiet_no_room_reports()    # h5py's reports of a write that failed as a handle is freed
         self._reset_room(reserve=RESERVE + 2 * frame_bytes(particles.n, precision))
         self.f = None
         try:
@@ -214,6 +215,7 @@ class RunWriter:
         self = cls.__new__(cls)
         self.path = path
         self.xdmf, self.want_xdmf = None, True
+        quiet_no_room_reports()
         try:
             self.f = h5py.File(path, "a", libver=LIBVER)
         except OSError:
