@@ -34,6 +34,7 @@ def test_the_bench_bed_is_packed_after_its_warmup(ti_f32):
     (["--n", "3"], "--n must be >= 8"),
     (["--n", "100", "--scene", "bed"], "exclude each other"),
     (["--steps", "10"], "go with --n N or --scene S"),
+    (["--profile"], "--profile goes with --n N or --scene S"),
 ])
 def test_bench_refuses_in_one_line(args, message):
     env = dict(os.environ, TAICHI_DEM_THREADS="1")
@@ -42,3 +43,18 @@ def test_bench_refuses_in_one_line(args, message):
     assert p.returncode == 2
     lines = [l for l in p.stderr.splitlines() if l.strip()]
     assert len(lines) == 1 and message in lines[0]
+
+
+def test_bench_profile_splits_the_step_into_its_phases():
+    """`bench --profile`: the launch path with each phase its own kernel (test_phases.py checks it steps
+    the same trajectory); the kernels' time per phase is found and is less than the whole."""
+    env = dict(os.environ, TAICHI_DEM_THREADS="1")
+    p = subprocess.run([sys.executable, "-m", "taichi_dem", "bench", "--scene", "bed", "--steps", "300", "--warmup",
+                        "600", "--profile", "--json"], capture_output=True, text=True, env=env, timeout=300)
+    assert p.returncode == 0, p.stderr
+    import json
+    r = json.loads(p.stdout)
+    ph = r["phases"]
+    assert set(ph) == {"pairs", "motion", "rebuild", "host"} and not r["persistent"]
+    inside = sum(ph[k]["seconds"] for k in ("pairs", "motion", "rebuild"))
+    assert ph["pairs"]["seconds"] > 0 and ph["motion"]["seconds"] > 0 and inside < r["wall_time"]

@@ -13,6 +13,14 @@ contact normals lie 54.7 deg off vertical: it needs mu >= 0.71). The floor does 
 ``--scene S [--preset P]``: the scene as built by ``taichi-dem run`` (default preset ``quick``).
 
 Both: the first launch (compile) is timed apart; then ``--warmup`` steps, then ``--steps`` timed.
+
+``--profile``: the steps run on the launch path with each phase of a step in a kernel of its own
+(:mod:`taichi_dem.engine.phases`: the same per-particle code, the same trajectory), timed by Taichi's
+kernel profiler, and the JSON gains ``phases``: seconds, microseconds per step and share of the pair
+pass, the motion pass (walls included) and the neighbour rebuilds (time inside those kernels), and
+the host's rest (the wall time less those: launches, flag reads, Python). Its rate is the launch
+path's (two launches a step); the plain bench's is the persistent kernel's on the CPU, which runs
+the same kernels' code without the launches.
 """
 from __future__ import annotations
 
@@ -38,12 +46,13 @@ def bed_values(scene, n: int) -> dict:
 
 def run_bench_sized(n: int | None = None, scene_name: str | None = None, preset: str | None = None,
                     steps: int = 1000, warmup: int = 1000, arch: str = "cpu", precision: str = "f32",
-                    threads: int | None = None, seed: int = 0, progress: bool = True, registry=None) -> dict:
+                    threads: int | None = None, seed: int = 0, progress: bool = True, registry=None,
+                    profile: bool = False) -> dict:
     """Particle-steps/s of ``steps`` timed steps after ``warmup`` untimed ones (see the module)."""
     reg = as_registry(registry)
     if (n is None) == (scene_name is None):
         raise ValueError("give one of n and scene_name")
-    runtime.init(arch=arch, precision=precision, threads=threads)
+    runtime.init(arch=arch, precision=precision, threads=threads, kernel_profiler=profile)
     from ..engine.simulation import Simulation
 
     if n is not None:
@@ -61,16 +70,24 @@ def run_bench_sized(n: int | None = None, scene_name: str | None = None, preset:
         p = model.particles
         p.position[:, 2] -= float((p.position[:, 2] - p.radius).min()) - 1e-6
     t0 = time.perf_counter()
-    sim = Simulation(model)
-    sim.step(1)
+    if profile:
+        sim = Simulation(model, steps_per_launch=1, persistent=False)
+        step = sim.step_phases
+    else:
+        sim = Simulation(model)
+        step = sim.step
+    step(1)
     compile_s = time.perf_counter() - t0
-    sim.step(max(0, warmup - 1))
+    step(max(0, warmup - 1))
     runtime_sync()
+    if profile:
+        import taichi as ti
+        ti.profiler.clear_kernel_profiler_info()
     t1 = time.perf_counter()
     done, last = 0, t1
     while done < steps:
         k = min(steps - done, 200)
-        sim.step(k)
+        step(k)
         done += k
         if progress and time.perf_counter() - last > 5:
             last = time.perf_counter()
@@ -78,6 +95,13 @@ def run_bench_sized(n: int | None = None, scene_name: str | None = None, preset:
                   file=sys.stderr, flush=True)
     runtime_sync()
     wall = time.perf_counter() - t1
+    phases = None
+    if profile:
+        from ..engine.phases import kernel_seconds
+        inside = kernel_seconds()
+        spent = {name: inside[name] for name in ("pairs", "motion", "rebuild")}
+        spent["host"] = max(0.0, wall - sum(spent.values()))      # launches, flag reads, Python
+        phases = phase_table(spent, steps)
     s = sim.read()
     alive = s["alive"].astype(bool)
     t_end = sim.time
@@ -88,7 +112,14 @@ def run_bench_sized(n: int | None = None, scene_name: str | None = None, preset:
                 steps_per_launch=None if sim.persistent else sim.steps_per_launch, rebuilds=sim.rebuilds,
                 neighbour_capacity=int(sim.nb.capacity), sim_time=t_end, mean_contacts=float(np.mean(s['contacts'][alive])),
                 rms_speed=float(np.sqrt(np.mean((s['velocity'][alive] ** 2).sum(1)))),
-                finite=bool(np.isfinite(s["position"]).all()), device=device_name(arch))
+                finite=bool(np.isfinite(s["position"]).all()), device=device_name(arch),
+                phases=phases)
+
+
+def phase_table(spent: dict, steps: int) -> dict:
+    """Per phase: seconds in all, microseconds per step, share of the whole (their sum)."""
+    total = sum(spent.values()) or 1.0
+    return {name: dict(seconds=s, us_per_step=1e6 * s / steps, share=s / total) for name, s in spent.items()}
 
 
 def runtime_sync():
@@ -120,9 +151,13 @@ def device_name(arch: str) -> str:
 
 
 def describe(r: dict) -> str:
-    return (f"{r['label']}: {r['n_particles']} particles, {r['steps']} steps in {r['wall_time']:.2f} s "
+    line = (f"{r['label']}: {r['n_particles']} particles, {r['steps']} steps in {r['wall_time']:.2f} s "
             f"(+ {r['compile_time']:.1f} s compile; {r['mean_contacts']:.2f} contacts per particle) -> {r['particle_steps_per_s']:.3g} particle-steps/s "
             f"({r['arch']}, {r['precision']}, {r['device']})")
+    if r.get("phases"):
+        line += "\n  launch path, per step: " + ", ".join(
+            f"{name} {p['us_per_step']:.1f} us ({100 * p['share']:.0f} %)" for name, p in r["phases"].items())
+    return line
 
 
 def check_n(n: int) -> None:

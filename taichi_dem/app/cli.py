@@ -238,7 +238,7 @@ def _bench_sized(args, scenes) -> int:
         sc.resolve(args.preset or ("quick" if "quick" in sc.presets else None), {})
     r = run_bench_sized(n=args.n, scene_name=args.scene, preset=args.preset, steps=steps, warmup=args.warmup,
                         arch=args.arch, precision=args.precision, threads=args.threads, progress=not args.json,
-                        registry=scenes)
+                        registry=scenes, profile=args.profile)
     print(json.dumps(r) if args.json else describe(r))
     return 0
 
@@ -249,6 +249,8 @@ def cmd_bench(args, scenes) -> int:
     _check_backend(args)
     if args.n is not None or args.scene is not None:
         return _bench_sized(args, scenes)
+    if args.profile:
+        raise ParameterError("bench: --profile goes with --n N or --scene S")
     if args.preset is not None or args.steps is not None:
         raise ParameterError("bench: --preset and --steps go with --n N or --scene S (plain bench is the peers' bed)")
     r = run_bench(settle=args.settle, shake=args.shake, arch=args.arch, precision=args.precision,
@@ -506,6 +508,9 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--preset", default=None, help="with --scene")
     b.add_argument("--steps", type=int, default=None, help="timed steps with --n or --scene (default 1000)")
     b.add_argument("--warmup", type=int, default=1000, help="untimed steps before them (after the compile)")
+    b.add_argument("--profile", action="store_true",
+                   help="with --n or --scene: the time of each phase of a step (pair pass, motion pass, rebuilds, "
+                   "host), each phase its own kernel on the launch path")
     b.add_argument("--json", action="store_true")
     i = sub.add_parser("ibbm", help="inelastic bouncing ball model (thesis Fig 3.9)")
     i.add_argument("--gamma", type=float, required=True, help="peak acceleration Gamma in g")

@@ -84,7 +84,8 @@ def check_arch(arch: str) -> None:
 
 
 def init(arch: str = "cpu", precision: str = "f32", threads: int | None = None,
-         debug: bool = False, offline_cache: bool = True, random_seed: int = 0, fast_math: bool = True) -> dict:
+         debug: bool = False, offline_cache: bool = True, random_seed: int = 0, fast_math: bool = True,
+         kernel_profiler: bool = False) -> dict:
     """Initialise (or re-initialise) Taichi.
 
     arch: ``cpu`` (default), ``cuda``, ``vulkan`` or ``metal``.
@@ -92,6 +93,7 @@ def init(arch: str = "cpu", precision: str = "f32", threads: int | None = None,
     threads: CPU threads (default: all cores, or ``TAICHI_DEM_THREADS``).
     fast_math: False keeps IEEE evaluation order (no reassociation), so that the same formula gives
     the same bits in every kernel it is inlined into (tests comparing code paths bit for bit).
+    kernel_profiler: Taichi times every kernel launch (``taichi-dem bench --profile``).
     Returns the options in force. Raises ``ValueError`` (``ParameterError``) on an unknown arch or
     precision and on threads < 1, and :class:`BackendUnavailable` (a ``RuntimeError`` too) when the
     backend is not available here, all before Taichi starts; threads above the core count are capped
@@ -109,7 +111,8 @@ def init(arch: str = "cpu", precision: str = "f32", threads: int | None = None,
         _noted.add(note)
         print(f"taichi-dem: note: {note}", file=sys.stderr)
     opts = dict(arch=arch, precision=precision, threads=threads, debug=debug,
-                offline_cache=offline_cache, random_seed=random_seed, fast_math=fast_math)
+                offline_cache=offline_cache, random_seed=random_seed, fast_math=fast_math,
+                kernel_profiler=kernel_profiler)
     if _current == opts:
         return opts
     if _current is not None:
@@ -122,6 +125,7 @@ def init(arch: str = "cpu", precision: str = "f32", threads: int | None = None,
         offline_cache=offline_cache,
         random_seed=random_seed,
         fast_math=fast_math,
+        kernel_profiler=kernel_profiler,
         # Taichi's CFG pass (store forwarding across control flow) doubled the compile time of the
         # persistent step kernel (bed: 5.3 s -> 2.9 s without it, rods 8.8 s -> 4.0 s); LLVM's own
         # passes do that work: stepping was as fast or faster without it (bed, pouring: 1.9e7 vs

@@ -46,6 +46,7 @@ from .integrate import is_finite, quat_axis, quat_rotate, symmetric_top_omega
 from .model import Model
 from .neighbours import CapacityError, NeighbourListsMixin  # noqa: F401  (re-exported)
 from .pairs import PairContactsMixin
+from .phases import PhaseTimingMixin
 from .persistent import PersistentStepMixin, barrier_spins, persistent_wanted, stalled_message
 from .readout import ReadoutMixin
 from .state import State
@@ -53,7 +54,7 @@ from .state import State
 
 @ti.data_oriented
 class Simulation(PairContactsMixin, NeighbourListsMixin, PersistentStepMixin, ContainerMixin, CanisterWallsMixin,
-                 DiagnosticsMixin, ReadoutMixin):
+                 DiagnosticsMixin, ReadoutMixin, PhaseTimingMixin):
     """A :class:`Model` on Taichi fields. Call :func:`taichi_dem.engine.runtime.init` first."""
 
     # fields rewritten before they are read (the step kernels' counters and flags): not in checkpoints
