@@ -191,3 +191,22 @@ def test_run_to_xarray_holds_the_frames_by_name(tmp_path, threads):
         k = len(t) // 2
         np.testing.assert_array_equal(ds["position"].sel(time=t[k]).values, f["frames/position"][k])
     assert ds.attrs["scene"] == "bed" and ds.attrs["preset"] == "quick"
+
+
+def test_contact_point_of_crossed_rods_is_between_their_closest_shaft_points(threads):
+    """Two rods crossed at right angles, apart along z by 2R - 1e-5 m, the crossing 4 mm and 3 mm off
+    their centres: the pair's common point is on the segment between the closest shaft points,
+    R - ov/2 above the lower shaft (eq 1.7), not on the line of the centres (13 mm from it)."""
+    from taichi_dem.engine.model import quat_from_axis_np
+    h, ov, dx, dy = 0.01, 1e-5, 0.004, 0.003
+    pos = [[0.0, 0.0, 0.0], [dx, dy, 2 * R - ov]]
+    q = quat_from_axis_np(np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]))
+    model = Model(particles=Particles(position=pos, radius=R, half_shaft=h, density=RHO, species=0, orientation=q),
+                  contact=ContactLaw.uniform(1, restitution=0.5, contact_time=1e-3, friction=0.5), dt=5e-5,
+                  planes=[], gravity=(0.0, 0.0, 0.0))
+    sim = td.Simulation(model, threads=threads)
+    c = sim.contacts()
+    assert c["pairs"].tolist() == [[0, 1]]
+    assert c["overlap"][0] == pytest.approx(ov, rel=1e-2)
+    np.testing.assert_allclose(c["point"][0], [dx, 0.0, R - 0.5 * ov], atol=1e-7)
+    assert c["force"][0, 2] > 0 and abs(c["force"][0, 0]) + abs(c["force"][0, 1]) < 1e-6 * c["force"][0, 2]

@@ -65,14 +65,23 @@ class ReadoutMixin:
         j = idx[i, kk]
         r = res[i, kk]
         force, overlap = r[:, :3], r[:, 6]
-        if self.own_sums:   # spheres: slots 3-5 hold j's torque; the point is on the line of centres
+        if self.own_sums:   # slots 3-5 hold j's torque: the point from the geometry, as the pair pass finds it
             s = self.state.read()
             x1 = s["position"][i]
-            d = self.min_image_np(s["position"][j] - x1)
+            x2 = x1 + self.min_image_np(s["position"][j] - x1)
+            y1, y2 = x1, x2
+            if self.has_rods and len(i):       # the closest shaft points (§1.1)
+                from .geometry import segment_closest_params_np
+                a = self.state.shaft.to_numpy()[self.state.buffer].astype(float)
+                st = np.array([segment_closest_params_np(x1[m], a[i[m]], x2[m], a[j[m]], self.parallel_sin2)
+                               for m in range(len(i))])
+                y1 = x1 + st[:, :1] * a[i]
+                y2 = x2 + st[:, 1:] * a[j]
+            d = y2 - y1
             dist = np.linalg.norm(d, axis=1)
             un = np.where(dist[:, None] > 0, d / np.maximum(dist, 1e-300)[:, None], [0.0, 0.0, 1.0])
             r1 = self.model.particles.radius[i]
-            point = x1 + (r1 - 0.5 * overlap)[:, None] * un
+            point = y1 + (r1 - 0.5 * overlap)[:, None] * un
         else:
             point = r[:, 3:6]
         return dict(pairs=np.stack([i, j], axis=1).astype(np.int64), force=force, overlap=overlap, point=point,

@@ -10,9 +10,9 @@ separated by barriers; on a GPU (or with ``TAICHI_DEM_PERSISTENT=0``) each pass 
         rebuild the sorted neighbour lists, carry the tangential springs      # neighbours.py
     for each particle i (parallel), pair pass:
         for each neighbour j > i (i owns the pair): closest shaft points (§1.1), contact force
-            (eq 1.3-1.7, contact.py) -> force on j and common application point in i's slot;
-            spheres: j's torque instead of the point, i's own share summed on the fly, and pairs
-            whose contact cannot start within the step skipped
+            (eq 1.3-1.7, contact.py) -> force and torque on j in i's slot, i's own share summed on
+            the fly; rods: pairs beyond their bounding spheres culled first; spheres: pairs whose
+            contact cannot start within the step skipped
     for each particle i (parallel), motion pass:
         F = m g + own share, T = own torque; gather the pairs owned by lower neighbours (+f)
         for each wall and shaft end: wall contact (§1.2) with the wall's velocity; spheres: the coils
@@ -105,10 +105,12 @@ class Simulation(PairContactsMixin, NeighbourListsMixin, PersistentStepMixin, Co
         on_cpu = runtime.current()["arch"] == "cpu"
         # tiny scenes on a CPU: no thread-pool dispatch. Never on a GPU, where a serial loop is one thread
         self.serial = on_cpu and self.n < 512
-        # spheres: the pair pass also sums the owner's share, so the gather reads half the slots.
-        # Rods keep the plain gather: with the shaft geometry inlined, the summed variant trips an
-        # assertion in LLVM 15's SLP vectorizer inside Taichi 1.7.4 (f64).
-        self.own_sums = not self.has_rods
+        # the pair pass also sums the owner's share, so the gather reads half the slots (256 rods: the
+        # motion pass 120 -> 68 us a step). Rods once kept the plain gather (every slot, the common
+        # point stored): the summed variant tripped an assertion in LLVM 15's SLP vectorizer inside
+        # Taichi 1.7.4 (f64); with the pair pass as it is now it compiles (tests/test_persistent.py
+        # steps rods in f64 on both paths)
+        self.own_sums = True
         # fused steps save launches but multiply the compile time (4 steps: 2-3x for spheres, ~10x for
         # rods; the canister's coil and mesh walls: the 4-step kernel took over 8 min to compile on
         # lavapipe, the 1-step one under 2): only where launches are what costs, i.e. sphere scenes
