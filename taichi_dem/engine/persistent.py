@@ -69,7 +69,8 @@ class PersistentStepMixin:
         """Wait until every worker has reached barrier number nbar + 1; returns nbar + 1. Worker 0 then
         zeroes the block counters of the phase after next (their last users have all arrived here).
         A worker that has waited ``barrier_spins`` spins marks the launch stalled, and every waiting
-        worker leaves once it is marked (:meth:`_run_steps` then stops with code 5)."""
+        worker leaves once it is marked; from then on :meth:`grab` hands out no block, so no phase
+        runs on unfinished inputs, and :meth:`_run_steps` stops with code 5."""
         nbar += 1
         if ti.static(self.workers > 1):
             ti.atomic_add(self.sync[None], 1)
@@ -108,6 +109,11 @@ class PersistentStepMixin:
                 blk = lo + size - 1 - taken_back
             else:
                 blk = lo + taken_front
+        if ti.static(self.workers > 1):
+            # a launch marked stalled (:meth:`barrier`) hands out no more work: a worker that left a
+            # barrier early must not start a phase whose inputs the others have not finished
+            if ti.atomic_or(self.stalled[None], 0) != 0:
+                blk = nblk
         return blk
 
     @ti.kernel
