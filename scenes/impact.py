@@ -125,7 +125,7 @@ def drive(ctx) -> dict:
     target = v["target"]
     dt = sim.dt
     s = sim.read()
-    ctx.write_frame()
+    ctx.write_due()                  # the frame at t = 0; then every frame of the schedule on the way
     v_in = s["velocity"].copy()
     gap = _gap(s, r, h, target)
     t_first = t_last = None
@@ -144,7 +144,8 @@ def drive(ctx) -> dict:
         else:
             n = 1
         t_prev, gap_prev = sim.time, gap
-        sim.step(n)
+        sim.step(min(n, ctx.steps_to_next_output()))
+        ctx.write_due()
         s = sim.read()
         gap = _gap(s, r, h, target)
         max_ov = max(max_ov, float(s["overlap"].max()))
@@ -171,7 +172,7 @@ def drive(ctx) -> dict:
                     break
     if after is None:
         raise RuntimeError(f"impact: no rebound within max_time={v['max_time']:g} s")
-    ctx.write_frame()
+    # the frame at the apex (or the separation) is the run's final frame, written by the runner
     v_out = after["velocity"]
     w_out = after["angular_velocity"]
     vt_in = v_in[0, 0] - (v_in[1, 0] if target == "particle" else 0.0)

@@ -225,6 +225,16 @@ class RunContext:
             self.progress.update(sim.time, sim.step_count)
         self._write_due(eps)
 
+    def steps_to_next_output(self) -> int:
+        """Steps (at least 1) until the next scheduled frame or series value: a scene's own drive caps
+        its steps with it and calls :meth:`write_due` after them, so that its run keeps the schedule."""
+        target = min(self.next_frame, self.next_series)
+        return max(1, int(round((target - self.sim.time) / self.sim.dt)))
+
+    def write_due(self):
+        """The frame and the series value due at the current time (a scene's drive, after its steps)."""
+        self._write_due(0.5 * self.sim.dt)
+
     def _write_due(self, eps: float):
         """The frame and the series value that are due at the current time (within eps seconds)."""
         if self.sim.time >= self.next_frame - eps:
