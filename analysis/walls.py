@@ -19,6 +19,9 @@ LINE_BGR = (70, 70, 70)  # the renderer's default container line colour (taichi_
 __all__ = ["wall_mask", "wall_mask_by_colour", "clear_annotations", "remove_walls", "crop", "parse_roi"]
 
 
+BG_TRACE = 12    # grey levels: an inpainted line pixel this close to the background is background
+
+
 def _cv2():
     import cv2
     return cv2
@@ -80,7 +83,14 @@ def remove_walls(image, meta: dict | None):
         return img, np.zeros(img.shape[:2], bool)
     if not mask.any():
         return img, mask
-    return cv2.inpaint(img, mask.astype(np.uint8), 3, cv2.INPAINT_TELEA), mask
+    out = cv2.inpaint(img, mask.astype(np.uint8), 3, cv2.INPAINT_TELEA)
+    # where the line ran over background the inpainting leaves a faint trace (254 for 255): a
+    # segmentation with a tight background tolerance would take it for material, and close the gap
+    # from it to a heap beside the wall. Such pixels get the background colour exactly.
+    bg = np.asarray((meta or {}).get("background_bgr", img[0, 0]), np.int16)
+    faint = mask & (np.abs(out.astype(np.int16) - bg).max(axis=2) <= BG_TRACE)
+    out[faint] = bg.astype(np.uint8)
+    return out, mask
 
 
 def parse_roi(text: str, width: int, height: int):

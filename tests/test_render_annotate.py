@@ -204,4 +204,11 @@ def test_the_analyses_paint_the_annotations_over(run, tmp_path):
     res = profile_image(png)
     s = res["metres_per_pixel"]
     assert np.nanmax(res["z"]) == pytest.approx(0.016, abs=2 * s)
-    assert np.isfinite(res["z"]).sum() * s == pytest.approx(0.0555, abs=3 * s)
+    # the width of the material (55.5 mm) to 2 px a side: each flank's last, partly covered column
+    # may count, and the heap stands 4 px from the box's side walls, whose lines are painted over
+    width = np.isfinite(res["z"]).sum() * s
+    assert width == pytest.approx(0.0555, abs=4 * s)
+    # and the annotations change nothing: the plain render of the same frame gives the same width
+    render_run(run, width=W, height=H, out_png=str(tmp_path / "p.png"))
+    plain = profile_image(str(tmp_path / "p.png"))
+    assert width == pytest.approx(np.isfinite(plain["z"]).sum() * plain["metres_per_pixel"], abs=1.5 * s)
