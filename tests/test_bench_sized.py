@@ -35,6 +35,7 @@ def test_the_bench_bed_is_packed_after_its_warmup(ti_f32):
     (["--n", "100", "--scene", "bed"], "exclude each other"),
     (["--steps", "10"], "go with --n N or --scene S"),
     (["--profile"], "--profile goes with --n N or --scene S"),
+    (["--n", "100", "--set", "gap_over_length=0.1"], "--set goes with --scene S"),
 ])
 def test_bench_refuses_in_one_line(args, message):
     env = dict(os.environ, TAICHI_DEM_THREADS="1")

@@ -10,7 +10,8 @@ a packed bed, not of a falling cloud (JSON: ``mean_contacts`` per sphere, ``rms_
 looser lattice would fall and touch nothing, and the body-centred one collapses at mu = 0.5 (its
 contact normals lie 54.7 deg off vertical: it needs mu >= 0.71). The floor does not shake.
 
-``--scene S [--preset P]``: the scene as built by ``taichi-dem run`` (default preset ``quick``).
+``--scene S [--preset P] [--set KEY=VALUE ...]``: the scene as built by ``taichi-dem run`` (default
+preset ``quick``).
 
 Both: the first launch (compile) is timed apart; then ``--warmup`` steps, then ``--steps`` timed.
 
@@ -45,6 +46,7 @@ def bed_values(scene, n: int) -> dict:
 
 
 def run_bench_sized(n: int | None = None, scene_name: str | None = None, preset: str | None = None,
+                    overrides: dict | None = None,
                     steps: int = 1000, warmup: int = 1000, arch: str = "cpu", precision: str = "f32",
                     threads: int | None = None, seed: int = 0, progress: bool = True, registry=None,
                     profile: bool = False) -> dict:
@@ -62,7 +64,7 @@ def run_bench_sized(n: int | None = None, scene_name: str | None = None, preset:
     else:
         scene = reg.get(scene_name)
         preset = preset or ("quick" if "quick" in scene.presets else None)
-        values = scene.resolve(preset, {})
+        values = scene.resolve(preset, dict(overrides or {}))
         label = f"{scene_name} ({preset or 'defaults'})"
     rng = np.random.default_rng(seed)
     model = scene.build(values, rng)

@@ -235,8 +235,11 @@ def _bench_sized(args, scenes) -> int:
             raise ParameterError(f"bench: {e}") from None
     else:
         sc = scenes.get(args.scene)                 # unknown names: ParameterError with the known ones
-        sc.resolve(args.preset or ("quick" if "quick" in sc.presets else None), {})
-    r = run_bench_sized(n=args.n, scene_name=args.scene, preset=args.preset, steps=steps, warmup=args.warmup,
+        sc.resolve(args.preset or ("quick" if "quick" in sc.presets else None), parse_set(args.set))
+    if args.set and args.scene is None:
+        raise ParameterError("bench: --set goes with --scene S")
+    r = run_bench_sized(n=args.n, scene_name=args.scene, preset=args.preset, overrides=parse_set(args.set),
+                        steps=steps, warmup=args.warmup,
                         arch=args.arch, precision=args.precision, threads=args.threads, progress=not args.json,
                         registry=scenes, profile=args.profile)
     print(json.dumps(r) if args.json else describe(r))
@@ -249,8 +252,8 @@ def cmd_bench(args, scenes) -> int:
     _check_backend(args)
     if args.n is not None or args.scene is not None:
         return _bench_sized(args, scenes)
-    if args.profile:
-        raise ParameterError("bench: --profile goes with --n N or --scene S")
+    if args.profile or args.set:
+        raise ParameterError(f"bench: {'--profile' if args.profile else '--set'} goes with --n N or --scene S")
     if args.preset is not None or args.steps is not None:
         raise ParameterError("bench: --preset and --steps go with --n N or --scene S (plain bench is the peers' bed)")
     r = run_bench(settle=args.settle, shake=args.shake, arch=args.arch, precision=args.precision,
@@ -506,6 +509,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="a dense cube of about N spheres (the bed's) for --steps steps, instead of the peers' bed")
     b.add_argument("--scene", default=None, help="a scene's preset (--preset, default quick) for --steps steps")
     b.add_argument("--preset", default=None, help="with --scene")
+    b.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="with --scene: a parameter of the scene (repeatable), as for run")
     b.add_argument("--steps", type=int, default=None, help="timed steps with --n or --scene (default 1000)")
     b.add_argument("--warmup", type=int, default=1000, help="untimed steps before them (after the compile)")
     b.add_argument("--profile", action="store_true",
