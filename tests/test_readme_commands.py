@@ -29,6 +29,7 @@ SMALLER = {   # README text -> what the test runs instead
                                                     "--expected 64 --json",
     "bench [--settle N] [--shake N] [--json]": "bench --settle 200 --shake 200 --json",
     "bench --n 100000 --steps 500": "bench --n 216 --steps 20 --warmup 50",
+    "--preset Sim4_3g --profile": "--preset quick --profile --steps 50 --warmup 10",
     "--seeds 0-4 --grid friction=0.3,0.5 --out runs/mu": "--seeds 0-1 --grid friction=0.3,0.5 --duration 0.02 "
                                                          "--workers 2 --out runs/mu",
     "--table 3.2 --seeds 0-4 --out runs/t32": "--table 3.2 --preset Sim4_3g --preset Sim11_3g --duration 0.06 "
