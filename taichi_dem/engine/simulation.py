@@ -109,7 +109,8 @@ class Simulation(PairContactsMixin, NeighbourListsMixin, PersistentStepMixin, Co
         # motion pass 120 -> 68 us a step). Rods once kept the plain gather (every slot, the common
         # point stored): the summed variant tripped an assertion in LLVM 15's SLP vectorizer inside
         # Taichi 1.7.4 (f64); with the pair pass as it is now it compiles (tests/test_persistent.py
-        # steps rods in f64 on both paths)
+        # steps rods in f64 on both paths). The switch and the plain gather stay, as the way back
+        # should a Taichi or LLVM version trip over it again
         self.own_sums = True
         # fused steps save launches but multiply the compile time (4 steps: 2-3x for spheres, ~10x for
         # rods; the canister's coil and mesh walls: the 4-step kernel took over 8 min to compile on
