@@ -186,9 +186,7 @@ class NeighbourListsMixin:
             s, c, stop, done = (int(v) for v in self._run_steps(self.nb, self.nb_cur, self.state.buffer, self.dt,
                                                                  self.step_count, self.dt, self.time_origin, 0, 1))
             if stop == 5:
-                from .errors import WorkersStalled
-                from .persistent import stalled_message
-                raise WorkersStalled(stalled_message(self.workers, self.barrier_spins, self.step_count))
+                raise self.stalled_error()
             if stop == 4:
                 raise CapacityError("one-sided neighbour entries after a rebuild "
                                     "(internal error: the pair criterion must be symmetric)")

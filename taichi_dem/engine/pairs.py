@@ -15,19 +15,14 @@ from .geometry import segment_closest_params
 class PairContactsMixin:
     @ti.func
     def pair_points(self, i, j, b):
-        """Centres x1, x2 (x2 the periodic image nearest x1) and closest shaft points y1, y2 (§1.1)."""
-        a1 = ti.Vector([0.0, 0.0, 0.0])
-        if ti.static(self.has_rods):
-            a1 = self.state.shaft[b, i]
-        return self.pair_points_from(self.state.pos[b, i], a1, j, b)
-
-    @ti.func
-    def pair_points_from(self, x1, a1, j, b):
-        """:meth:`pair_points` with body 1's centre x1 and half shaft a1 given (hoisted by the caller)."""
+        """Centres x1, x2 (x2 the periodic image nearest x1) and closest shaft points y1, y2 (§1.1), for
+        the read-out (diagnostics.py); the pair pass does the same inline, culling far pairs first."""
+        x1 = self.state.pos[b, i]
         x2 = x1 + self.min_image(self.state.pos[b, j] - x1)
         y1 = x1
         y2 = x2
         if ti.static(self.has_rods):
+            a1 = self.state.shaft[b, i]
             a2 = self.state.shaft[b, j]
             s, t = segment_closest_params(x1, a1, x2, a2, ti.static(self.parallel_sin2))
             y1 = x1 + s * a1

@@ -27,6 +27,8 @@ import os
 
 import taichi as ti
 
+from .errors import WorkersStalled
+
 CHUNK = 512    # iterations per pool thread of the outer loop: Taichi's smallest static chunk
 BLOCK = 64     # particles per work block (see PersistentStepMixin.grab)
 PROBE_SPINS = 200_000_000   # a worker waits this long (~0.5 s) for the others in the set-up probe
@@ -131,6 +133,10 @@ class PersistentStepMixin:
                 if k >= spins:
                     ti.atomic_add(self.probe_fail[None], 1)
         return self.probe_fail[None]
+
+    def stalled_error(self) -> WorkersStalled:
+        """What a launch that stopped with code 5 raises (:meth:`barrier`)."""
+        return WorkersStalled(stalled_message(self.workers, self.barrier_spins, self.step_count))
 
     def workers_run_together(self) -> bool:
         return self.workers == 1 or self._probe_workers(PROBE_SPINS) == 0

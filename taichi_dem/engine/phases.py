@@ -43,14 +43,8 @@ class PhaseTimingMixin:
             b = self.state.buffer
             self._pairs_phase(self.nb, self.nb_cur, b, self.dt)
             self._motion_phase(self.nb, self.nb_cur, b, self.dt, self.step_count, self.dt, self.time_origin)
-            self.state.buffer = 1 - b
-            self.step_count += 1
-            self.time = self.step_count * self.dt + self.time_origin
-            flag = int(self.flag[None])
-            if flag:
-                if flag >= 2:
-                    raise FloatingPointError(self._nonfinite_message())
-                self.rebuild()
+            self.steps_done(b, 1)
+            self.rebuild_if_flagged()
 
 
 def kernel_seconds() -> dict:

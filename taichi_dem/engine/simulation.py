@@ -13,7 +13,7 @@ separated by barriers; on a GPU (or with ``TAICHI_DEM_PERSISTENT=0``) each pass 
             (eq 1.3-1.7, contact.py) -> force and torque on j in i's slot, i's own share summed on
             the fly; rods: pairs beyond their bounding spheres culled first; spheres: pairs whose
             contact cannot start within the step skipped
-    for each particle i (parallel), motion pass:
+    for each particle i (parallel), motion pass (motion.py):
         F = m g + own share, T = own torque; gather the pairs owned by lower neighbours (+f)
         for each wall and shaft end: wall contact (§1.2) with the wall's velocity; spheres: the coils
             and mesh walls at their angle at time t (canister_walls.py)
@@ -40,21 +40,20 @@ from .canister_walls import CanisterWallsMixin
 from .cells import CellGrid, NeighbourStore
 from .container import ContainerMixin
 from .diagnostics import DiagnosticsMixin, RunawayError  # noqa: F401  (re-exported)
-from .errors import WorkersStalled
 from .geometry import PARALLEL_SIN2
-from .integrate import is_finite, quat_axis, quat_rotate, symmetric_top_omega
 from .model import Model
+from .motion import MotionPassMixin
 from .neighbours import CapacityError, NeighbourListsMixin  # noqa: F401  (re-exported)
 from .pairs import PairContactsMixin
 from .phases import PhaseTimingMixin
-from .persistent import PersistentStepMixin, barrier_spins, persistent_wanted, stalled_message
+from .persistent import PersistentStepMixin, barrier_spins, persistent_wanted
 from .readout import ReadoutMixin
 from .state import State
 
 
 @ti.data_oriented
-class Simulation(PairContactsMixin, NeighbourListsMixin, PersistentStepMixin, ContainerMixin, CanisterWallsMixin,
-                 DiagnosticsMixin, ReadoutMixin, PhaseTimingMixin):
+class Simulation(PairContactsMixin, MotionPassMixin, NeighbourListsMixin, PersistentStepMixin, ContainerMixin,
+                 CanisterWallsMixin, DiagnosticsMixin, ReadoutMixin, PhaseTimingMixin):
     """A :class:`Model` on Taichi fields. Call :func:`taichi_dem.engine.runtime.init` first."""
 
     # fields rewritten before they are read (the step kernels' counters and flags): not in checkpoints
@@ -226,34 +225,6 @@ class Simulation(PairContactsMixin, NeighbourListsMixin, PersistentStepMixin, Co
         ratio = float((p.bounding_radius / p.radius).max())
         return int(min(256, 16 + 12 * ratio ** 2))
 
-    # ------------------------------------------------------------------ small Taichi helpers
-
-    @ti.func
-    def shaft_end(self, i, b, x, e: ti.template()):
-        """End e (0: +a, 1: -a) of particle i's shaft at buffer b, and whether it is a separate contact
-        point (a sphere has one end)."""
-        end = x
-        active = True
-        if ti.static(self.has_rods):
-            end = x + (1.0 - 2.0 * e) * self.state.shaft[b, i]
-            if ti.static(e > 0):
-                active = self.state.half_shaft[i] > 0.0
-        return end, active
-
-    @ti.func
-    def step_velocities(self, i, b):
-        """Velocity and angular velocity that moved particle i over the last step, into buffer b: the
-        leapfrog's v_{n-1/2} and omega_{n-1/2} = I^-1 L_{n-1/2} (a rod's axis taken midway between the
-        step's two shafts). They drive the tangential springs (contact.py)."""
-        L = self.state.angmom[i]
-        wh = L * self.state.inv_i_perp[i]
-        if ti.static(self.has_rods):
-            if self.state.half_shaft[i] > 0.0:
-                ax = self.state.shaft[b, i] + self.state.shaft[1 - b, i]
-                if ax.dot(ax) > 0.0:
-                    wh = symmetric_top_omega(L, ax.normalized(), self.state.inv_i_perp[i], self.state.inv_i_axis[i])
-        return self.state.vhalf[i], wh
-
     @ti.kernel
     def _advance(self, nb: ti.template(), c: ti.i32, b: ti.i32, dt: float, step0: ti.i64, dt64: ti.f64,
                  t0: ti.f64, ksteps: ti.template()):
@@ -277,122 +248,6 @@ class Simulation(PairContactsMixin, NeighbourListsMixin, PersistentStepMixin, Co
         if self.halt[None] == 0:
             self.steps_run[None] += ksteps
 
-    @ti.func
-    def add_wall_forces(self, i, b, x, v, w, r, m, sp, off, wall_vel, t, dt, F, T):
-        """F, T (force and torque on particle i) plus those of every wall it touches: planes and the
-        cylinder per shaft end, then coils and mesh walls; updates the wall springs ``wall_xi`` (driven by
-        the step's velocities, :meth:`step_velocities`)."""
-        zero = ti.Vector([0.0, 0.0, 0.0])
-        vh, wh = self.step_velocities(i, b)
-        for e in ti.static(range(self.n_ends)):
-            end, active = self.shaft_end(i, b, x, e)
-            if active:
-                for wi in range(ti.static(self.n_walls)):
-                    gap, n_, moves = self.wall_gap(wi, end, off, t)
-                    slot = wi * ti.static(self.n_ends) + e
-                    if gap < 1.05 * r:
-                        vw = zero
-                        vw_step = zero
-                        if moves:
-                            vw = wall_vel
-                            vw_step = self.container_phase(t - 0.5 * dt)[1]
-                        f, tq = self.wall_contact(i, slot, end, x, v, w, vh, wh, r, m, sp, n_, gap, vw,
-                                                  vw_step, dt)
-                        F += f
-                        T += tq
-                    elif gap < 2.0 * r:
-                        # leaving: a contact that ended cannot have moved a radius in one step
-                        self.wall_xi[i, slot] = zero
-        if ti.static(self.has_coils or self.has_meshes):   # spheres only (Model.validate)
-            f, tq = self.canister_wall_forces(i, x, v, w, vh, wh, r, m, sp, t, dt)
-            F += f
-            T += tq
-        return F, T
-
-    @ti.func
-    def advance_particle(self, i, nb: ti.template(), c, b, dt, off, wall_vel, ksteps: ti.template(), t):
-        """Forces on particle i from buffer b, integrated into buffer 1 - b; t: the step's start time (s, f64)."""
-        g = ti.Vector(self.gravity)
-        if True:
-            if self.state.alive[i]:
-                x = self.state.pos[b, i]
-                v = self.state.vel[b, i]
-                w = self.state.omega[b, i]
-                r = self.state.radius[i]
-                m = self.state.mass[i]
-                sp = self.state.species[i]
-                F = m * g
-                T = ti.Vector([0.0, 0.0, 0.0])
-                h = nb.own_start[c, i]
-                kmax = nb.count[c, i]
-                if ti.static(self.own_sums):
-                    # the pairs i owns were summed by the pair pass; gather those owned by lower neighbours
-                    F += nb.own_force[i]
-                    T += nb.own_torque[i]
-                    kmax = h
-                for k in range(kmax):
-                    owner = i
-                    slot = k
-                    sign = -1.0
-                    if k < h:
-                        owner = nb.idx[c, i, k]
-                        slot = nb.rev[c, i, k]
-                        sign = 1.0
-                    if nb.result[owner, slot][6] > -1.0:   # -1: not evaluated (far apart)
-                        res = nb.result[owner, slot]
-                        f = sign * ti.Vector([res[0], res[1], res[2]])
-                        F += f
-                        if ti.static(self.own_sums):       # only lower owners here: body 2's torque
-                            T += ti.Vector([res[3], res[4], res[5]])
-                        else:                              # the common application point
-                            T += self.min_image(ti.Vector([res[3], res[4], res[5]]) - x).cross(f)
-                F, T = self.add_wall_forces(i, b, x, v, w, r, m, sp, off, wall_vel, t, dt, F, T)
-                # --- integrate: semi-implicit Euler (leapfrog) on v_half and L_half; the velocities the
-                # contacts see are estimated at the new time, v(t+dt) ~ v_half + dt/2 a, which makes
-                # the velocity-dependent (damping) forces second-order accurate
-                acc = F * self.state.inv_mass[i]
-                v_half = self.state.vhalf[i] + dt * acc
-                x_new = x + dt * v_half
-                v_new = v_half + 0.5 * dt * acc
-                L = self.state.angmom[i] + dt * T
-                L_est = L + 0.5 * dt * T
-                q = self.state.quat[i]
-                w_new = L_est * self.state.inv_i_perp[i]
-                if ti.static(self.has_rods):
-                    ip = self.state.inv_i_perp[i]
-                    ia = self.state.inv_i_axis[i]
-                    w0 = symmetric_top_omega(L, quat_axis(q), ip, ia)
-                    qh = quat_rotate(q, w0, 0.5 * dt)
-                    wh = symmetric_top_omega(L, quat_axis(qh), ip, ia)
-                    q = quat_rotate(q, wh, dt)
-                    ax = quat_axis(q)
-                    w_new = symmetric_top_omega(L_est, ax, ip, ia)
-                    self.state.shaft[1 - b, i] = self.state.half_shaft[i] * ax
-                else:
-                    q = quat_rotate(q, L * self.state.inv_i_perp[i], dt)
-                self.state.pos[1 - b, i] = x_new
-                self.state.vel[1 - b, i] = v_new
-                if ti.static(self.has_sinks):
-                    self.sink_check(i, x_new, t + dt)
-                self.state.vhalf[i] = v_half
-                self.state.omega[1 - b, i] = w_new
-                self.state.angmom[i] = L
-                self.state.quat[i] = q
-                # distance moved since the build, plus what the rest of this launch may add
-                disp = self.min_image(x_new - self.state.ref_pos[i]).norm() + ksteps * dt * v_new.norm()
-                if ti.static(self.has_rods):
-                    disp += ((self.state.shaft[1 - b, i] - self.state.ref_shaft[i]).norm()
-                             + ksteps * dt * w_new.norm() * self.state.half_shaft[i])
-                if disp > self.half_skin:
-                    ti.atomic_or(self.flag[None], 1)
-                if not is_finite(x_new.sum() + v_new.sum() + L.sum()):
-                    ti.atomic_or(self.flag[None], 2)
-            else:
-                self.state.pos[1 - b, i] = self.state.pos[b, i]
-                self.state.vel[1 - b, i] = self.state.vel[b, i]
-                self.state.omega[1 - b, i] = self.state.omega[b, i]
-                self.state.shaft[1 - b, i] = self.state.shaft[b, i]
-
     def step(self, n: int = 1):
         """Advance ``n`` steps (CPU: up to ``max_steps_per_launch`` per kernel launch, else
         ``steps_per_launch``). Raises FloatingPointError on a non-finite value, naming the first
@@ -415,15 +270,23 @@ class Simulation(PairContactsMixin, NeighbourListsMixin, PersistentStepMixin, Co
                               self.time_origin, k)
                 queued += k
             ran = int(self.steps_run[None])
-            self.state.buffer = (b + ran) % 2
-            self.step_count += ran
-            self.time = self.step_count * self.dt + self.time_origin
+            self.steps_done(b, ran)
             done += ran
-            flag = self.flag[None]
-            if flag:
-                if flag >= 2:
-                    raise FloatingPointError(self._nonfinite_message())
-                self.rebuild()
+            self.rebuild_if_flagged()
+
+    def steps_done(self, b: int, ran: int):
+        """The host's clock after ``ran`` steps from buffer b (the launch path's and the profile's)."""
+        self.state.buffer = (b + ran) % 2
+        self.step_count += ran
+        self.time = self.step_count * self.dt + self.time_origin
+
+    def rebuild_if_flagged(self):
+        """After launch-path steps: stop on a non-finite value, or rebuild the lists when asked."""
+        flag = self.flag[None]
+        if flag:
+            if flag >= 2:
+                raise FloatingPointError(self._nonfinite_message())
+            self.rebuild()
 
     def _step_persistent(self, n: int):
         done = 0
@@ -439,7 +302,7 @@ class Simulation(PairContactsMixin, NeighbourListsMixin, PersistentStepMixin, Co
             self.time = self.step_count * self.dt + self.time_origin
             done += s
             if stop == 5:
-                raise WorkersStalled(stalled_message(self.workers, self.barrier_spins, self.step_count))
+                raise self.stalled_error()
             if stop == 2:
                 raise FloatingPointError(self._nonfinite_message())
             if stop == 3:          # the lists outgrew the store: the host rebuild grows it
