@@ -47,7 +47,11 @@ def main(argv=None) -> int:
     parts = Particles(position=s["position"][alive], radius=p.radius[alive], half_shaft=0.0,
                       density=p.density[alive], species=p.species[alive], velocity=s["velocity"][alive],
                       angular_velocity=s["angular_velocity"][alive])
-    variants = {"all walls": {}, "no coil": dict(coils=[]), "no mesh walls": dict(meshes=[])}
+    # the exit gate has opened (its time is past): beads beyond it are pouring, and a model built from
+    # this state must not refuse them as outside the gate
+    planes = [w for w in model.planes if getattr(w, "until", None) is None]
+    variants = {"all walls": dict(planes=planes), "no coil": dict(planes=planes, coils=[]),
+                "no mesh walls": dict(planes=planes, meshes=[])}
     rows = {}
     for name, change in variants.items():
         m = dataclasses.replace(model, particles=parts, **change)

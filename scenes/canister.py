@@ -90,6 +90,10 @@ PARAMS = (
     Param("coil_friction", 0.2, "-", "bead-wire Coulomb coefficient (chapter 5 gives none): chosen just below tan(a/2) "
           "= 0.21, a the nip angle of the smallest bead between the coil's crest and a side wall; the rigid, driven "
           "coil still catches a bead there now and then (docs/canister.md)", float, 0.0, 10.0),
+    Param("coil_yield_overlap", 0.25, "-", "the wire gives way (its normal force stops growing) at an overlap of this "
+          "fraction of the bead's radius: a real coil bends or a bead breaks where the rigid, driven one would press "
+          "a bead caught in the nip through a wall (chosen: twice the 99.9th percentile of the bead-bead overlaps "
+          "while a 100 g fill doses at t_c 5e-4 s, 0.12; docs/canister.md)", float, 0.01, 10.0),
 )
 
 PRESETS = {
@@ -223,7 +227,7 @@ def build(v: dict, rng) -> Model:
     meshes = [Mesh(verts, faces, name="canister" if ins is None else f"canister and screw {v['screw']}'s insert")]
     coil = Coil(origin=axis_origin, axis=(1.0, 0.0, 0.0), coil_radius=v["coil_radius"], pitch=v["pitch"],
                 length=v["coil_length"], wire_radius=v["wire_radius"], handed=v["handed"], rotation=rotation(v),
-                friction=v["coil_friction"])
+                friction=v["coil_friction"], yield_overlap=v["coil_yield_overlap"])
     rmax = float(radii.max())
     # past the weir and below the outlet's top: under the front shoulder, outside the canister
     sink = Sink((LT + LO + rmax, -1.0, -1.0), (LT + LO + 1.0, 1.0, 2 * R), name="past the weir")

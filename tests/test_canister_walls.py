@@ -310,3 +310,36 @@ def test_the_wire_drags_a_resting_bead_with_its_own_friction(ti_f64, friction):
     beta = math.atan(P / (2 * math.pi * (CR + WR)))
     a = math.hypot(v1[1] - v0[1], 0.0) / 0.003
     assert a == pytest.approx(mu * 9.81 * math.cos(beta), rel=0.05)
+
+
+@pytest.mark.parametrize("give_way", [False, True])
+def test_a_wire_that_gives_way_pushes_no_harder_than_its_yield_force(ti_f64, give_way):
+    """A bead (r 1 mm) at rest on the top of a resting coil's wire, where the contact normal is
+    vertical. A rigid wire holds it (overlap m g / k_n, no speed); a wire that gives way at an
+    overlap of a fraction f of the radius pushes with at most k_n f r, here chosen as half the
+    bead's weight, so the bead sinks through it at g / 2 (k_n / m = (pi^2 + ln^2 e) / t_c^2)."""
+    r, CR, WR, e, tc = 0.001, 0.010, 0.001, 0.5, 1e-4
+    P = 0.0095
+    s_top = 0.75 * P                                   # handed -1, phase 0: the centre line's top (z = CR)
+    kf = (math.pi ** 2 + math.log(e) ** 2) / tc ** 2
+    f = 0.5 * 9.81 / (kf * r) if give_way else None
+    parts = particles([[s_top, 0.0, CR + WR + r - 1e-9]], r, density=2500.0)
+    m = model(parts, e=e, tc=tc, mu=0.5, n=20, coils=[_coil(yield_overlap=f)],
+              domain=((-0.01, -0.02, -0.02), (0.15, 0.02, 0.03)))
+    sim = Simulation(m)
+    sim.step(int(round(0.002 / sim.dt)))               # the impact's transient dies out (e 0.5)
+    v0 = sim.read()["velocity"][0]
+    sim.step(int(round(0.002 / sim.dt)))
+    v1 = sim.read()["velocity"][0]
+    a = (v1[2] - v0[2]) / 0.002
+    if give_way:
+        assert a == pytest.approx(-0.5 * 9.81, rel=1e-3)
+    else:
+        assert abs(a) < 1e-3 * 9.81 and abs(v1[2]) < 1e-5
+    assert abs(v1[0]) < 1e-6 and abs(v1[1]) < 1e-6        # the normal is vertical: no push along the wire
+
+
+def test_a_yield_overlap_that_is_not_positive_is_refused():
+    from taichi_dem.engine import ParameterError
+    with pytest.raises(ParameterError, match="yield_overlap"):
+        _coil(yield_overlap=0.0).validate()

@@ -25,7 +25,7 @@ from .walls.mesh_prep import MeshError, merge_vertices, prepare_mesh
 
 
 # a coil as compile-time constants (tuples: what ti.static takes); lengths m, angles rad
-CoilConst = collections.namedtuple("CoilConst", "origin u v w cr pitch length wr handed phase rot mu")
+CoilConst = collections.namedtuple("CoilConst", "origin u v w cr pitch length wr handed phase rot mu yield_ov")
 # a mesh's motion: turning or not, axis point and direction, rotation; its first
 # slot in wall_xi and in mesh_slot_normal; its box (body frame) grown by the largest reach
 MeshConst = collections.namedtuple("MeshConst", "turns origin axis rot slot0 nslot0 box_lo box_hi")
@@ -56,7 +56,8 @@ class CanisterWallsMixin:
                                         tuple(map(float, w)), float(c.coil_radius), float(c.pitch), float(c.length),
                                         float(c.wire_radius), float(c.handed), float(c.phase),
                                         rotation_static(c.rotation),
-                                        -1.0 if c.friction is None else float(c.friction)))
+                                        -1.0 if c.friction is None else float(c.friction),
+                                        -1.0 if c.yield_overlap is None else float(c.yield_overlap)))
         self.n_coils = len(self.coils)
         self.has_coils = self.n_coils > 0
         self.coil_slot0 = self.n_wall_slots
@@ -137,7 +138,8 @@ class CanisterWallsMixin:
                 slot = ti.static(self.coil_slot0 + ci)
                 if gap < 1.05 * r:
                     vw = speed * ax.cross(point - o)           # the wire's surface velocity
-                    f, tq = self.wall_contact(i, slot, x, x, v, w, vh, wh, r, m, sp, un, gap, vw, vw, dt, c.mu)
+                    f, tq = self.wall_contact(i, slot, x, x, v, w, vh, wh, r, m, sp, un, gap, vw, vw, dt, c.mu,
+                                              c.yield_ov)
                     F += f
                     T += tq
                 elif gap < 2.0 * r:

@@ -58,7 +58,7 @@ def step_fraction_since_last(overlap, vn_step, dt):
 
 
 @ti.func
-def contact_force(un, overlap, vr, vr_step, xi_old, kn, cn, kt, ct, mu, dt, clamp_normal: ti.template()):
+def contact_force(un, overlap, vr, vr_step, xi_old, kn, cn, kt, ct, mu, dt, clamp_normal: ti.template(), fn_max=-1.0):
     """Force on body 2 of a contact, the updated tangential spring, and the step fraction in contact.
 
     un: unit normal from body 1 to body 2; overlap: xi_n (m), eq 1.7, may be slightly negative
@@ -72,6 +72,7 @@ def contact_force(un, overlap, vr, vr_step, xi_old, kn, cn, kt, ct, mu, dt, clam
     Returns (f, xi_new, w): f = (k_n xi_n + w c_n dxi_n/dt) un + k_t xi_t + w c_t dxi_t/dt
     (eq 1.5-1.6, w from :func:`step_fraction_in_contact`), with ||f_t|| <= mu ||f_n||; on sliding
     the spring is reset to (f_t - w c_t dxi_t/dt) / k_t. w = 0: no contact (f = 0, xi_new = 0).
+    fn_max >= 0: the normal force is capped there (a wall that gives way, :meth:`wall_contact`).
     """
     vn = vr.dot(un)
     w = step_fraction_in_contact(overlap, vn, dt)
@@ -81,6 +82,8 @@ def contact_force(un, overlap, vr, vr_step, xi_old, kn, cn, kt, ct, mu, dt, clam
         fn = kn * ti.max(overlap, 0.0) - w * cn * vn
         if ti.static(clamp_normal):
             fn = ti.max(fn, 0.0)
+        if fn_max >= 0.0:
+            fn = ti.min(fn, fn_max)
         vt = vr - vn * un
         vs_n = vr_step.dot(un)
         vs = vr_step - vs_n * un
