@@ -14,7 +14,7 @@ from taichi_dem.app.cli import main as cli_main
 @pytest.fixture(scope="module")
 def quick(tmp_path_factory):
     out = str(tmp_path_factory.mktemp("canister") / "quick.h5")
-    r = run_scene("canister", "quick", out=out, progress=False)
+    r = run_scene("canister", "quick", out=out, progress=False, frames_every=0.08)   # a frame at the settle end
     with h5py.File(out, "r") as f:
         left = f["particles/left_time"][()]
         mass = f["particles/mass"][()]
@@ -88,9 +88,11 @@ def test_analyze_draws_the_canister_figures_from_the_run_file(quick, tmp_path, c
     shutil.copy(r["output"], run)
     assert cli_main(["analyze", run, "--json"]) == 0
     out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
-    for fig in ("fig5_10", "fig5_13", "fig5_14"):
+    for fig in ("fig5_10", "fig5_13", "fig5_14", "fig5_9"):
         assert os.path.getsize(str(tmp_path / f"q_{fig}.png")) > 5000
         assert any(fig in p for p in out["plots"])
+    assert out["surface_angles"] == []                   # 0.45 % poured: no 10 % level reached
+    assert out["settled_frame_time"] == pytest.approx(0.16)
     d = read_doses(run)
     assert np.allclose(d["doses"], r["dose_mass"], rtol=0, atol=1e-15)
     assert d["interval"].sum() == pytest.approx(sum(r["dose_mass"]), abs=1e-15)
@@ -116,3 +118,43 @@ def test_every_screw_builds_walls_the_engine_takes(screw):
         verts, faces = merge_vertices(m.vertices, m.faces, MERGE_TOL)
         prep = prepare_mesh(verts, faces, name=m.name)
         assert prep["n_faces"] > 0
+
+
+def test_surface_angles_are_read_at_each_poured_level_from_the_nearest_frame(quick, tmp_path):
+    """At each poured level the side view of the nearest frame is rendered (walls and coil drawn) and
+    its profile fitted over the throat's front half (levels of 0.2 and 0.4 %, which the quick run
+    reaches). The quick fill is a sparse layer, so its angle is not compared here with the beads':
+    tests/test_canister_lateral_view.py does that on a dense bed, docs/canister.md on the long runs."""
+    import os
+
+    from taichi_dem.app.canister_views import surface_angles
+    rows = surface_angles(quick[0]["output"], str(tmp_path / "surface"), fractions=(0.002, 0.004))
+    assert [r["poured_fraction"] for r in rows] == [0.002, 0.004]
+    for r in rows:
+        assert os.path.basename(r["image"]) == f"poured_{100 * r['poured_fraction']:g}pc.png"
+        assert os.path.getsize(r["image"]) > 5000
+        assert abs(r["frame_time"] - r["time"]) <= 0.04 + 1e-9               # the nearest frame (every 0.08 s)
+        assert math.isfinite(r["angle_image_deg"]) and math.isfinite(r["angle_positions_deg"])
+        assert r["poured_fraction_at_frame"] == pytest.approx(r["poured_fraction"], abs=0.003)
+    assert rows[0]["time"] < rows[1]["time"]
+
+
+def test_fig5_9_layers_are_those_of_the_settled_fill(quick):
+    """The layers of Fig 5.9 come from the frame at the first dose's start (the settle end), not from
+    the fill as generated in the air: equal masses, ordered bottom up by the settled heights."""
+    from taichi_dem.app.canister_views import settled_layers
+    r, left, mass, species, radius = quick
+    with h5py.File(r["output"], "r") as f:
+        times = f["frames/time"][()]
+        generated = f["particles/tag"][()]
+    k, tags, z = settled_layers(r["output"])
+    assert times[k] == pytest.approx(0.16)                                    # settle_time of the quick preset
+    inside = tags >= 0
+    n = 6
+    assert set(np.unique(tags[inside])) == set(range(n))
+    for layer in range(n):
+        sel = tags == layer
+        assert mass[sel].sum() == pytest.approx(mass[inside].sum() / n, abs=mass.max())
+        if layer + 1 < n:
+            assert z[sel].max() <= z[tags == layer + 1].min()
+    assert np.any(tags[inside] != generated[inside])                          # the fill moved as it settled

@@ -107,6 +107,9 @@ def analyze_run(path: str, json_only: bool = False, plots: bool = True, window=N
         return _analyze_damaged(path, f"a part does not read ({str(e).splitlines()[0]})", json_only, window)
     metrics = {k: v for k, v in result.items() if k not in ("output",)}
     metrics["frames"] = n_frames
+    if attrs.get("scene") == "canister" and n_frames:
+        from .canister_views import settled_discharge
+        metrics.update(settled_discharge(path))
     for k, v in series.items():
         if k != "time" and len(v):
             metrics[f"{k}_final"] = float(v[-1])
@@ -133,7 +136,12 @@ def analyze_run(path: str, json_only: bool = False, plots: bool = True, window=N
                 written.append(out)
             if attrs.get("scene") == "canister":
                 from .canister_figures import figures
+                from .canister_views import fig5_9, surface_angles
                 written += figures(path)
+                rows = surface_angles(path, f"{base}_surface")
+                metrics["surface_angles"] = rows
+                written += [r["image"] for r in rows]
+                written += [p for p in [fig5_9(path, f"{base}_fig5_9.png")] if p]
     metrics["plots"] = written
     if json_only:
         print(json.dumps(metrics, default=_json_default))
