@@ -102,6 +102,9 @@ PARAMS = (
     Param("contact_time", 2e-4, "s", "contact duration t_c", float, 0.0, None, True),
     Param("friction", 0.5, "-", "bead-bead Coulomb coefficient", float, 0.0, 10.0),
     Param("wall_friction", 0.5, "-", "bead-base and bead-ring Coulomb coefficient", float, 0.0, 10.0),
+    Param("rolling_friction", 0.0, "-", "rolling resistance mu_r of bead-bead and bead-wall contacts (the constant "
+          "directional torque mu_r k_n xi_n r_eff of Ai et al. 2011, model A; LIGGGHTS rolling_friction cdt); 0: none, "
+          "as in the thesis' DEM (docs/physics.md)", float, 0.0, 1.0),
     Param("kt_over_kn", 2.0 / 7.0, "-", "tangential over normal stiffness", float, 0.0, 10.0, True),
     Param("dt", 2e-5, "s", "time step (<= t_c / 10)", float, 0.0, None, True),
     Param("settle_time", 0.25, "s", "step 1: settling in the raised ring", float, 0.0, None, True),

@@ -96,7 +96,8 @@ def contact_params(restitution, contact_time, friction, wall_friction, steps=20,
 def contact_law(v: dict, n_species: int = 1) -> ContactLaw:
     """One law for every pair and wall from the values of :func:`contact_params`."""
     return ContactLaw.uniform(n_species, v["restitution"], v["contact_time"], v["friction"],
-                              wall_friction=v["wall_friction"], kt_over_kn=v["kt_over_kn"])
+                              wall_friction=v["wall_friction"], kt_over_kn=v["kt_over_kn"],
+                              rolling_friction=float(v.get("rolling_friction", 0.0)))
 
 
 def vibration(v: dict) -> Vibration:

@@ -98,3 +98,18 @@ def contact_force(un, overlap, vr, vr_step, xi_old, kn, cn, kt, ct, mu, dt, clam
             xi = (ft + w * ct * vt) / kt
         f = fn * un + ft
     return f, xi, w
+
+
+@ti.func
+def rolling_torque(w_rel, un, fn, mu_r, r_eff):
+    """Rolling resistance on body 1 of a contact (N m): the constant directional torque of Ai et al.
+    2011 (their model A; LIGGGHTS' ``rolling_friction cdt``), -mu_r fn r_eff w_t / |w_t|, w_t the part
+    of the relative spin w_rel = w1 - w2 (rad/s) normal to the contact normal ``un`` (the twisting part
+    about un is not resisted); fn: the elastic normal force k_n xi_n (N), r_eff (m). Body 2 gets its
+    opposite. Zero while the bodies do not roll on each other."""
+    wt = w_rel - w_rel.dot(un) * un
+    m = ti.Vector([0.0, 0.0, 0.0])
+    mag = wt.norm()
+    if mag > 0.0 and fn > 0.0:
+        m = -(mu_r * fn * r_eff / mag) * wt
+    return m

@@ -7,7 +7,7 @@ import math
 
 import taichi as ti
 
-from .contact import contact_force
+from .contact import contact_force, rolling_torque
 from .walls import cylinder_gap, plane_gap
 
 
@@ -56,6 +56,8 @@ class ContainerMixin:
         self.wall_xi[i, slot] = xi
         f = fc
         torque = (c - x).cross(fc)
+        if ti.static(self.wall_rolling_mu > 0.0):    # walls that do not turn (Model.validate)
+            torque += rolling_torque(w, un, kn * ti.max(ov, 0.0), self.wall_rolling_mu, r)
         return f, torque
 
     @ti.func

@@ -106,6 +106,19 @@ class ContactLaw:
     # a rod's simultaneous wall contacts share its mass: each of n gets the k_n, c_n of m / n (a rod landing
     # flat then rebounds with the law's e and t_c); False: each gets the full mass's (the per-contact rule)
     share_wall_mass: bool = False
+    # rolling resistance (Ai et al. 2011's model A, the constant directional torque; LIGGGHTS'
+    # rolling_friction cdt): a torque mu_r k_n xi_n r_eff against the relative rolling spin of each
+    # contact, r_eff = r1 r2 / (r1 + r2) for pairs, r for walls. 0: none (nothing of it compiles)
+    rolling_friction: float = 0.0
+    wall_rolling_friction: float | None = None   # None: rolling_friction
+
+    @property
+    def wall_rolling(self) -> float:
+        return float(self.rolling_friction if self.wall_rolling_friction is None else self.wall_rolling_friction)
+
+    @property
+    def has_rolling(self) -> bool:
+        return self.rolling_friction > 0 or self.wall_rolling > 0
 
     @classmethod
     def uniform(cls, n_species: int, restitution: float, contact_time: float, friction: float,
@@ -133,6 +146,9 @@ class ContactLaw:
         for name in ("friction", "wall_friction"):
             if np.any(np.asarray(getattr(self, name)) < 0):
                 raise ParameterError(f"{name} must be >= 0")
+        for name, v in (("rolling_friction", self.rolling_friction), ("wall_rolling_friction", self.wall_rolling)):
+            if not (v >= 0 and math.isfinite(v)):
+                raise ParameterError(f"{name}={v!r} must be >= 0 and finite")
         if not self.kt_over_kn > 0:
             raise ParameterError(f"kt_over_kn={self.kt_over_kn:g} must be > 0")
         if not self.ct_over_cn >= 0:
@@ -256,6 +272,14 @@ class Model:
                 raise ParameterError("vibration frequency must be > 0 Hz and peak_acceleration >= 0")
         for w in (*self.coils, *self.meshes, *self.sinks):
             w.validate()
+        if self.contact.has_rolling:
+            if self.has_rods:
+                raise ParameterError("rolling resistance takes spheres only: a rod's own shape resists rolling "
+                                     "(set rolling_friction to 0)")
+            turning = [w.name for w in (*self.coils, *self.meshes) if w.rotation is not None]
+            if turning:
+                raise ParameterError(f"rolling resistance against a turning wall ({turning[0]}) is not implemented: "
+                                     "the wall's own spin would have to be taken off the bead's")
         if self.has_rods and (self.coils or self.meshes):
             raise ParameterError("coil and mesh walls take spheres only: contacts of rods' shaft ends with a coil "
                                  "or triangles are not implemented")

@@ -8,7 +8,7 @@ pair's list slot, and the force on body 2 stored for the motion pass to gather.
 """
 import taichi as ti
 
-from .contact import contact_force
+from .contact import contact_force, rolling_torque
 from .geometry import segment_closest_params
 
 
@@ -107,13 +107,17 @@ class PairContactsMixin:
             fc, xi, wgt = contact_force(un, ov, vr, vr_step, nb.xi[c, i, k], kn, cn, self.kt_over_kn * kn,
                                         self.ct_over_cn * cn, mu, dt, ti.static(self.clamp_normal))
             nb.xi[c, i, k] = xi
+            mr = ti.Vector([0.0, 0.0, 0.0])      # rolling resistance on body 1 (i); body 2 gets -mr
+            if ti.static(self.rolling_mu > 0.0):
+                mr = rolling_torque(w1 - self.state.omega[b, j], un, kn * ti.max(ov, 0.0), self.rolling_mu,
+                                    r1 * r2 / (r1 + r2))
             if ti.static(self.own_sums):   # the gather needs body 2's force and torque only
-                tj = (cp - x2).cross(fc)
+                tj = (cp - x2).cross(fc) - mr
                 nb.result[i, k] = ti.Vector([fc[0], fc[1], fc[2], tj[0], tj[1], tj[2], ov, 0.0])
             else:
                 nb.result[i, k] = ti.Vector([fc[0], fc[1], fc[2], cp[0], cp[1], cp[2], ov, 0.0])
             f1 = -fc
-            t1 = (cp - x1).cross(f1)
+            t1 = (cp - x1).cross(f1) + mr
         else:
             nb.result[i, k][6] = -1.0
             if d2 < leave:

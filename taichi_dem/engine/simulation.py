@@ -147,6 +147,8 @@ class Simulation(PairContactsMixin, MotionPassMixin, NeighbourListsMixin, Persis
         self.parallel_sin2 = PARALLEL_SIN2[self.precision]
         self.kt_over_kn = float(model.contact.kt_over_kn)
         self.ct_over_cn = float(model.contact.ct_over_cn)
+        self.rolling_mu = float(model.contact.rolling_friction)      # compile-time: 0 compiles none of it
+        self.wall_rolling_mu = model.contact.wall_rolling
         # --- state and tables --------------------------------------------------------
         self.state = State(model, self.real)
         kf, cf, mu, wkf, wcf, wmu = model.contact.tables()
