@@ -343,3 +343,29 @@ def test_a_yield_overlap_that_is_not_positive_is_refused():
     from taichi_dem.engine import ParameterError
     with pytest.raises(ParameterError, match="yield_overlap"):
         _coil(yield_overlap=0.0).validate()
+
+
+def test_skipping_beads_far_from_the_wire_changes_nothing(ti_f32, monkeypatch):
+    """A bead is searched against the coil again only once it and the wire together may have moved
+    its free distance (canister_walls.COIL_SKIP): the quick canister's first 0.4 s (0.24 s of turning)
+    must be bit for bit the run that searches every bead at every step. Control: a skip allowed 20
+    times the free distance changes the run."""
+    from taichi_dem.engine import canister_walls
+    from taichi_dem.scenes import canister as C
+
+    v = {p.name: p.default for p in C.PARAMS}
+    v.update(C.PRESETS["quick"])
+
+    def run(skip, safety=canister_walls.COIL_SKIP_SAFETY):
+        monkeypatch.setattr(canister_walls, "COIL_SKIP", skip)
+        monkeypatch.setattr(canister_walls, "COIL_SKIP_SAFETY", safety)
+        sim = Simulation(C.build(v, np.random.default_rng(0)))
+        sim.step(int(round(0.4 / sim.dt)))
+        s = sim.read()
+        return s["position"], s["angular_velocity"]
+
+    x0, w0 = run(False)
+    x1, w1 = run(True)
+    assert np.array_equal(x0, x1) and np.array_equal(w0, w1)
+    x2, _ = run(True, 20.0)
+    assert not np.array_equal(x0, x2)

@@ -18,14 +18,20 @@ import taichi as ti
 from .diagnostics import RunawayError
 from .moving_walls import MERGE_TOL
 from .params import ParameterError
-from .walls.helix import helix_frame_np, helix_gap
+from .walls.helix import helix_frame_np, helix_gap_bound
 from .walls.mesh import K as MESH_SLOTS
 from .walls.mesh import MeshWall
 from .walls.mesh_prep import MeshError, merge_vertices, prepare_mesh
 
 
 # a coil as compile-time constants (tuples: what ti.static takes); lengths m, angles rad
-CoilConst = collections.namedtuple("CoilConst", "origin u v w cr pitch length wr handed phase rot mu yield_ov")
+CoilConst = collections.namedtuple("CoilConst", "origin u v w cr pitch length wr handed phase rot mu yield_ov vmax")
+# a particle farther from a coil's wire than its reach is skipped until it and the wire together may
+# have moved that far (a skin like the neighbour lists'): the search looks this many wire radii beyond
+# the reach for the gap it then starts from; COIL_SKIP False searches every step (same forces)
+COIL_SKIN_WIRE_RADII = 1.0
+COIL_SKIP = True
+COIL_SKIP_SAFETY = 0.8     # the share of the free distance a skip may use (velocities are estimates)
 # a mesh's motion: turning or not, axis point and direction, rotation; its first
 # slot in wall_xi and in mesh_slot_normal; its box (body frame) grown by the largest reach
 MeshConst = collections.namedtuple("MeshConst", "turns origin axis rot slot0 nslot0 box_lo box_hi")
@@ -57,10 +63,16 @@ class CanisterWallsMixin:
                                         float(c.wire_radius), float(c.handed), float(c.phase),
                                         rotation_static(c.rotation),
                                         -1.0 if c.friction is None else float(c.friction),
-                                        -1.0 if c.yield_overlap is None else float(c.yield_overlap)))
+                                        -1.0 if c.yield_overlap is None else float(c.yield_overlap),
+                                        abs(float(c.rotation.omega)) * (float(c.coil_radius) + float(c.wire_radius))
+                                        if c.rotation is not None else 0.0))
         self.n_coils = len(self.coils)
         self.has_coils = self.n_coils > 0
         self.coil_slot0 = self.n_wall_slots
+        self.coil_skip = bool(COIL_SKIP) and self.has_coils
+        # m a particle may still move before its next search, per coil (0: search now)
+        self.coil_slack = ti.field(self.real, shape=(self.n, max(1, self.n_coils)))
+        self.coil_slack.fill(0)
         self.n_wall_slots += self.n_coils
         self.mesh_walls, self.mesh_consts = [], []
         r_max = float(model.particles.radius.max())
@@ -130,20 +142,32 @@ class CanisterWallsMixin:
         if ti.static(self.has_coils):
             for ci in ti.static(range(self.n_coils)):
                 c = ti.static(self.coils[ci])
-                ang, speed = self.rotation_state(c.rot, t)
-                o = ti.Vector(c.origin)
-                ax = ti.Vector(c.w)
-                gap, un, point = helix_gap(x, o, ti.Vector(c.u), ti.Vector(c.v), ax, c.cr, c.pitch, c.length, c.wr,
-                                           c.phase + ang, c.handed, 1.05 * r)
-                slot = ti.static(self.coil_slot0 + ci)
-                if gap < 1.05 * r:
-                    vw = speed * ax.cross(point - o)           # the wire's surface velocity
-                    f, tq = self.wall_contact(i, slot, x, x, v, w, vh, wh, r, m, sp, un, gap, vw, vw, dt, c.mu,
-                                              c.yield_ov)
-                    F += f
-                    T += tq
-                elif gap < 2.0 * r:
-                    self.wall_xi[i, slot] = zero
+                search = True
+                if ti.static(self.coil_skip):
+                    slack = self.coil_slack[i, ci]    # what is left after the moves up to this step's
+                    if slack > 0.0:
+                        search = False
+                        self.coil_slack[i, ci] = slack - (v.norm() + c.vmax) * dt
+                if search:
+                    ang, speed = self.rotation_state(c.rot, t)
+                    o = ti.Vector(c.origin)
+                    ax = ti.Vector(c.w)
+                    reach = 1.05 * r
+                    gap, un, point, bound = helix_gap_bound(x, o, ti.Vector(c.u), ti.Vector(c.v), ax, c.cr, c.pitch,
+                                                            c.length, c.wr, c.phase + ang, c.handed, reach,
+                                                            ti.static(COIL_SKIN_WIRE_RADII * c.wr))
+                    slot = ti.static(self.coil_slot0 + ci)
+                    if gap < reach:
+                        vw = speed * ax.cross(point - o)           # the wire's surface velocity
+                        f, tq = self.wall_contact(i, slot, x, x, v, w, vh, wh, r, m, sp, un, gap, vw, vw, dt, c.mu,
+                                                  c.yield_ov)
+                        F += f
+                        T += tq
+                    else:
+                        self.wall_xi[i, slot] = zero               # off the wire: no spring
+                        if ti.static(self.coil_skip):   # less this step's own move (it is the next step's x)
+                            self.coil_slack[i, ci] = (ti.static(COIL_SKIP_SAFETY) * (bound - reach)
+                                                      - (v.norm() + c.vmax) * dt)
         if ti.static(self.has_meshes):
             for mi in ti.static(range(self.n_meshes)):
                 f, tq = self.mesh_forces(i, mi, x, v, w, vh, wh, r, m, sp, t, dt)

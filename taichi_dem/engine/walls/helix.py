@@ -198,7 +198,7 @@ def helix_lower_bound(p, origin, w, coil_radius, length, wire_radius):
 
 
 @ti.func
-def helix_gap(p, origin, u, v, w, coil_radius, pitch, length, wire_radius, phase, handed, reach):
+def helix_gap_bound(p, origin, u, v, w, coil_radius, pitch, length, wire_radius, phase, handed, reach, skin):
     """Gap (m) of the point p to the surface of the coil's wire, the normal and the wire's surface point.
 
     p, origin: points (3-vectors, m); u, v, w: the coil's right-handed orthonormal frame (w the axis,
@@ -206,13 +206,19 @@ def helix_gap(p, origin, u, v, w, coil_radius, pitch, length, wire_radius, phase
     handed +1 or -1; reach (m): the answer is only wanted when gap < reach (say 1.05 x the particle
     radius). All floats of the runtime's default real type (f32 or f64; the literals follow it).
 
-    Returns (gap, normal, point): gap = |p - c(s*)| - WR with s* the exact global minimiser over
+    Returns (gap, normal, point, bound): gap = |p - c(s*)| - WR with s* the exact global minimiser over
     [0, L]; normal = (p - c(s*)) / |p - c(s*)|, the unit vector along which the wire pushes the
     particle; point = c(s*) + WR normal. When gap >= reach: gap = HELIX_FAR (1e30), normal = w,
     point = p (the cylinder bound of step 1 rejects almost every particle before any trigonometry).
     Measured against :func:`helix_closest_np` (tests/test_wall_helix.py): f64 gap within 1e-16 m and
     normal within 1e-12; f32 within 4e-8 m and 6e-5. In f32 keep ``phase`` reduced to about
     [-pi, pi] (omega t mod 2 pi, formed in f64): an f32 angle of 1000 rad is only good to 6e-5 rad.
+
+    skin (m, >= 0): the search also looks that much beyond the reach, and the fourth value returned,
+    ``bound``, is a lower bound of the gap however far (the exact gap when it is below reach + skin):
+    a caller may skip the wire for a particle until the particle and the wire together may have
+    moved ``bound - reach`` (canister_walls.py). With skin 0 the other three values are those of
+    :func:`helix_gap`.
 
     Algorithm (module docstring): 1. reject when the distance to the coil's cylinder patch minus WR
     >= reach; 2. only turns j whose convex arcs meet the axial window |s - a| <= sqrt(R^2 - (rho -
@@ -232,9 +238,13 @@ def helix_gap(p, origin, u, v, w, coil_radius, pitch, length, wire_radius, phase
     rho = ti.sqrt(x * x + y * y)
     dr = rho - coil_radius
     dax = ti.max(0.0, ti.max(-a, a - length))
-    big_r = reach + wire_radius
+    big_r = reach + skin + wire_radius
     r2 = big_r * big_r
-    if dr * dr + dax * dax < r2:
+    near = reach + wire_radius
+    bound = reach + skin                     # nothing of the wire within reach + skin
+    if dr * dr + dax * dax >= r2:
+        bound = ti.sqrt(dr * dr + dax * dax) - wire_radius
+    else:
         rax = ti.sqrt(ti.max(r2 - dr * dr, 0.0))
         at = a / pitch                       # particle's axial position, turns
         lt = length / pitch
@@ -303,6 +313,8 @@ def helix_gap(p, origin, u, v, w, coil_radius, pitch, length, wire_radius, phase
                     best_frac = te - c0
                     best_dz = dz
         if best < r2:
+            bound = ti.sqrt(best) - wire_radius
+        if best < near * near:
             er = u
             ep = v
             if rho > 0.0:
@@ -316,4 +328,14 @@ def helix_gap(p, origin, u, v, w, coil_radius, pitch, length, wire_radius, phase
                 normal = diff / dist
             gap = dist - wire_radius
             point = p - gap * normal
+    return gap, normal, point, bound
+
+
+@ti.func
+def helix_gap(p, origin, u, v, w, coil_radius, pitch, length, wire_radius, phase, handed, reach):
+    """Gap (m) of the point p to the surface of the coil's wire, the normal and the wire's surface point
+    (:func:`helix_gap_bound` with no skin; its docstring has the arguments, the accuracy and the
+    algorithm)."""
+    gap, normal, point, _ = helix_gap_bound(p, origin, u, v, w, coil_radius, pitch, length, wire_radius, phase,
+                                            handed, reach, 0.0)
     return gap, normal, point
