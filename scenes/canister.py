@@ -32,6 +32,7 @@ from taichi_dem.analysis.coil import blocking_angle_deg
 from taichi_dem.analysis.discharge import fifo_rank_correlation
 from taichi_dem.analysis.dosing import (average_dose, cycle_interval_masses, cycle_windows, dose_masses, dose_masses_by_species,
                              npm)
+from taichi_dem.engine.contact import stiffness_factor
 from taichi_dem.engine.model import Model, Particles, Plane
 from taichi_dem.engine.moving_walls import Coil, Mesh, Rotation, Sink
 from taichi_dem.engine.params import Param, ParameterError
@@ -90,10 +91,11 @@ PARAMS = (
     Param("coil_friction", 0.2, "-", "bead-wire Coulomb coefficient (chapter 5 gives none): chosen just below tan(a/2) "
           "= 0.21, a the nip angle of the smallest bead between the coil's crest and a side wall; the rigid, driven "
           "coil still catches a bead there now and then (docs/canister.md)", float, 0.0, 10.0),
-    Param("coil_yield_overlap", 0.25, "-", "the wire gives way (its normal force stops growing) at an overlap of this "
-          "fraction of the bead's radius: a real coil bends or a bead breaks where the rigid, driven one would press "
-          "a bead caught in the nip through a wall (chosen: twice the 99.9th percentile of the bead-bead overlaps "
-          "while a 100 g fill doses at t_c 5e-4 s, 0.12; docs/canister.md)", float, 0.01, 10.0),
+    Param("coil_yield_overlap", 0.25, "-", "the wire gives way (its normal force stops growing) at the force that "
+          "presses the mix's smallest bead into a wall by this fraction of its radius: where the rigid, driven coil "
+          "would squeeze beads against a side wall or an insert without limit, a real one bends or a bead breaks "
+          "(chosen: twice the 99.9th percentile of the bead-bead overlaps while a 100 g fill doses at t_c 5e-4 s, "
+          "0.12; docs/canister.md)", float, 0.01, 10.0),
 )
 
 PRESETS = {
@@ -198,6 +200,13 @@ def _fill(v: dict, g: dict, radii, rng) -> np.ndarray:
     return pos
 
 
+def coil_yield_force(v: dict, r_min: float) -> float:
+    """N: the wall law's normal force on the smallest bead (radius r_min, m) at an overlap of
+    ``coil_yield_overlap`` r_min, k_n = m (pi^2 + ln^2 e) / t_c^2."""
+    m = v["density"] * 4.0 / 3.0 * math.pi * r_min ** 3
+    return m * stiffness_factor(v["restitution"], v["contact_time"]) * v["coil_yield_overlap"] * r_min
+
+
 def rotation(v: dict) -> Rotation:
     return Rotation(v["rpm"], on_time=v["dose_time"], off_time=v["rest_time"], start_time=v["settle_time"],
                     cycles=v["max_doses"])
@@ -227,7 +236,7 @@ def build(v: dict, rng) -> Model:
     meshes = [Mesh(verts, faces, name="canister" if ins is None else f"canister and screw {v['screw']}'s insert")]
     coil = Coil(origin=axis_origin, axis=(1.0, 0.0, 0.0), coil_radius=v["coil_radius"], pitch=v["pitch"],
                 length=v["coil_length"], wire_radius=v["wire_radius"], handed=v["handed"], rotation=rotation(v),
-                friction=v["coil_friction"], yield_overlap=v["coil_yield_overlap"])
+                friction=v["coil_friction"], yield_force=coil_yield_force(v, float(radii.min())))
     rmax = float(radii.max())
     # past the weir and below the outlet's top: under the front shoulder, outside the canister
     sink = Sink((LT + LO + rmax, -1.0, -1.0), (LT + LO + 1.0, 1.0, 2 * R), name="past the weir")

@@ -315,16 +315,14 @@ def test_the_wire_drags_a_resting_bead_with_its_own_friction(ti_f64, friction):
 @pytest.mark.parametrize("give_way", [False, True])
 def test_a_wire_that_gives_way_pushes_no_harder_than_its_yield_force(ti_f64, give_way):
     """A bead (r 1 mm) at rest on the top of a resting coil's wire, where the contact normal is
-    vertical. A rigid wire holds it (overlap m g / k_n, no speed); a wire that gives way at an
-    overlap of a fraction f of the radius pushes with at most k_n f r, here chosen as half the
-    bead's weight, so the bead sinks through it at g / 2 (k_n / m = (pi^2 + ln^2 e) / t_c^2)."""
+    vertical. A rigid wire holds it (no speed); a wire that gives way at half the bead's weight
+    (Coil.yield_force) lets it sink through at g / 2, the damping of the contact included."""
     r, CR, WR, e, tc = 0.001, 0.010, 0.001, 0.5, 1e-4
     P = 0.0095
     s_top = 0.75 * P                                   # handed -1, phase 0: the centre line's top (z = CR)
-    kf = (math.pi ** 2 + math.log(e) ** 2) / tc ** 2
-    f = 0.5 * 9.81 / (kf * r) if give_way else None
     parts = particles([[s_top, 0.0, CR + WR + r - 1e-9]], r, density=2500.0)
-    m = model(parts, e=e, tc=tc, mu=0.5, n=20, coils=[_coil(yield_overlap=f)],
+    weight = 2500.0 * 4.0 / 3.0 * math.pi * r ** 3 * 9.81
+    m = model(parts, e=e, tc=tc, mu=0.5, n=20, coils=[_coil(yield_force=0.5 * weight if give_way else None)],
               domain=((-0.01, -0.02, -0.02), (0.15, 0.02, 0.03)))
     sim = Simulation(m)
     sim.step(int(round(0.002 / sim.dt)))               # the impact's transient dies out (e 0.5)
@@ -339,10 +337,22 @@ def test_a_wire_that_gives_way_pushes_no_harder_than_its_yield_force(ti_f64, giv
     assert abs(v1[0]) < 1e-6 and abs(v1[1]) < 1e-6        # the normal is vertical: no push along the wire
 
 
-def test_a_yield_overlap_that_is_not_positive_is_refused():
+def test_a_yield_force_that_is_not_positive_is_refused():
     from taichi_dem.engine import ParameterError
-    with pytest.raises(ParameterError, match="yield_overlap"):
-        _coil(yield_overlap=0.0).validate()
+    with pytest.raises(ParameterError, match="yield_force"):
+        _coil(yield_force=0.0).validate()
+
+
+def test_the_canister_coil_yields_at_the_smallest_bead_pressed_by_a_quarter_radius():
+    """coil_yield_force: k_n r_min / 4 of the smallest bead of Table 5.1 (0.75 mm), k_n = m (pi^2 +
+    ln^2 e) / t_c^2, here by hand for the DosG11 values at t_c 5e-4 s: 0.0330 N."""
+    from taichi_dem.scenes import canister as C
+    v = {p.name: p.default for p in C.PARAMS}
+    v.update(C.PRESETS["DosG11"], contact_time=5e-4)
+    m = 2500.0 * 4.0 / 3.0 * math.pi * 0.00075 ** 3
+    k = m * (math.pi ** 2 + math.log(0.95) ** 2) / 5e-4 ** 2
+    assert C.coil_yield_force(v, 0.00075) == pytest.approx(k * 0.25 * 0.00075, rel=1e-12)
+    assert C.coil_yield_force(v, 0.00075) == pytest.approx(0.0330, abs=5e-4)
 
 
 def test_skipping_beads_far_from_the_wire_changes_nothing(ti_f32, monkeypatch):

@@ -25,7 +25,7 @@ from .walls.mesh_prep import MeshError, merge_vertices, prepare_mesh
 
 
 # a coil as compile-time constants (tuples: what ti.static takes); lengths m, angles rad
-CoilConst = collections.namedtuple("CoilConst", "origin u v w cr pitch length wr handed phase rot mu yield_ov vmax")
+CoilConst = collections.namedtuple("CoilConst", "origin u v w cr pitch length wr handed phase rot mu fn_max vmax")
 # a particle farther from a coil's wire than its reach is skipped until it and the wire together may
 # have moved that far (a skin like the neighbour lists'): the search looks this many wire radii beyond
 # the reach for the gap it then starts from; COIL_SKIP False searches every step (same forces)
@@ -63,7 +63,7 @@ class CanisterWallsMixin:
                                         float(c.wire_radius), float(c.handed), float(c.phase),
                                         rotation_static(c.rotation),
                                         -1.0 if c.friction is None else float(c.friction),
-                                        -1.0 if c.yield_overlap is None else float(c.yield_overlap),
+                                        -1.0 if c.yield_force is None else float(c.yield_force),
                                         abs(float(c.rotation.omega)) * (float(c.coil_radius) + float(c.wire_radius))
                                         if c.rotation is not None else 0.0))
         self.n_coils = len(self.coils)
@@ -160,7 +160,7 @@ class CanisterWallsMixin:
                     if gap < reach:
                         vw = speed * ax.cross(point - o)           # the wire's surface velocity
                         f, tq = self.wall_contact(i, slot, x, x, v, w, vh, wh, r, m, sp, un, gap, vw, vw, dt, c.mu,
-                                                  c.yield_ov)
+                                                  c.fn_max)
                         F += f
                         T += tq
                     else:

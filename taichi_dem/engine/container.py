@@ -30,13 +30,13 @@ class ContainerMixin:
 
     @ti.func
     def wall_contact(self, i, slot, end, x, v, w, vh, wh, r, m, sp, un, gap, wall_vel, wall_vel_step, dt,
-                     mu_set=-1.0, yield_ov=-1.0):
+                     mu_set=-1.0, fn_max=-1.0):
         """Force and torque on particle i from one shaft end at distance ``gap`` from a wall (inward normal
         ``un``); v, w and wall_vel at the current time, vh, wh (:meth:`step_velocities`) and wall_vel_step
         over the last step (they drive the tangential spring, contact.py). ``mu_set`` (a number known
         when the step compiles): this wall's own Coulomb coefficient instead of the species' wall
-        friction (< 0: none); ``yield_ov`` (likewise known): the wall gives way once its normal force
-        reaches that of an overlap of this fraction of r, k_n yield_ov r, and pushes no harder (< 0: never)."""
+        friction (< 0: none); ``fn_max`` (N, likewise known): the wall gives way at this normal force and
+        pushes no harder (< 0: never)."""
         ov = r - gap
         f = ti.Vector([0.0, 0.0, 0.0])
         torque = ti.Vector([0.0, 0.0, 0.0])
@@ -48,9 +48,6 @@ class ContainerMixin:
             mu = ti.cast(mu_set, float)
         kn = m * kf
         cn = m * cf
-        fn_max = -1.0
-        if yield_ov >= 0.0:
-            fn_max = kn * yield_ov * r
         fc, xi, wgt = contact_force(un, ov, vr, vr_step, self.wall_xi[i, slot], kn, cn, self.kt_over_kn * kn,
                                     self.ct_over_cn * cn, mu, dt, ti.static(self.clamp_normal), fn_max)
         self.wall_xi[i, slot] = xi

@@ -90,17 +90,16 @@ class Coil:
     rotation: Rotation | None = None
     name: str = "coil"
     friction: float | None = None   # Coulomb coefficient of the particle-wire contacts (None: the wall law's)
-    # the wire gives way beyond this overlap, a fraction of the particle's radius: its normal force
-    # stays that of the overlap yield_overlap * r however deep the wire goes (None: rigid)
-    yield_overlap: float | None = None
+    # N: the wire gives way at this normal force on a particle and pushes no harder however deep it
+    # goes (a coil that bends; None: rigid)
+    yield_force: float | None = None
 
     def validate(self):
         unit(self.axis, self.name)
         if self.friction is not None and not (self.friction >= 0 and math.isfinite(self.friction)):
             raise ParameterError(f"{self.name}: friction={self.friction!r} must be >= 0")
-        if self.yield_overlap is not None and not (0 < self.yield_overlap < math.inf):
-            raise ParameterError(f"{self.name}: yield_overlap={self.yield_overlap!r} (a fraction of the particle's "
-                                 "radius) must be > 0 and finite")
+        if self.yield_force is not None and not (0 < self.yield_force < math.inf):
+            raise ParameterError(f"{self.name}: yield_force={self.yield_force!r} N must be > 0 and finite")
         for k in ("coil_radius", "pitch", "length", "wire_radius"):
             v = getattr(self, k)
             if not (v > 0 and math.isfinite(v)):
