@@ -123,6 +123,9 @@ PRESETS = {
                   contact_time=1e-3, dt=1e-4, settle_time=0.1, collapse_time=0.3),
     # the bench of §5.4: Ø 30 mm base, rim 4.5 mm above it, about 2000 beads of Table 5.1
     "thesis": {},
+    # the same with rolling resistance mu_r 0.3 (docs/validation.md: over 4 seeds the conical angle
+    # atan(height / radius) goes from 23.6 +- 1.4 deg without it to 28.2 +- 2.2, the thesis' 28.8 +- 1.5)
+    "thesis_rolling": dict(rolling_friction=0.3),
 }
 
 
