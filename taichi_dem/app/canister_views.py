@@ -117,11 +117,12 @@ def settled_discharge(path: str) -> dict:
     return dict(discharge_rank_correlation_settled_height=float(rho), settled_frame_time=float(d["frame_time"][k]))
 
 
-def fig5_9(path: str, out_png: str, panels: int = FIG5_9_PANELS, width: int = 960, height: int = 540) -> str | None:
+def fig5_9(path: str, out_png: str, panels: int = FIG5_9_PANELS, width: int = 960, height: int = 400) -> str | None:
     """Side views from the settled fill to the run's last frame, the beads coloured by settled layer
-    (thesis Fig 5.9), in one picture; returns its path (None without a settled frame)."""
+    (thesis Fig 5.9), in one picture framed on the settled fill; returns its path (None without a
+    settled frame)."""
     from taichi_dem.render.colors import colors_for
-    from taichi_dem.render.frames import read_run_frame
+    from taichi_dem.render.frames import material_bounds, read_run_frame
     from taichi_dem.render.renderer import render_frame
 
     got = settled_layers(path)
@@ -132,6 +133,7 @@ def fig5_9(path: str, out_png: str, panels: int = FIG5_9_PANELS, width: int = 96
     times = d["frame_time"]
     picks = np.unique(np.searchsorted(times, np.linspace(times[k0], times[-1], panels)).clip(k0, len(times) - 1))
     colors = colors_for("tag", tag=np.maximum(tags, 0))
+    bounds = material_bounds(read_run_frame(path, k0))      # every panel framed on the settled fill
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -142,7 +144,7 @@ def fig5_9(path: str, out_png: str, panels: int = FIG5_9_PANELS, width: int = 96
     for ax, k in zip(axes.ravel(), picks):
         fr = read_run_frame(path, int(k))
         img, _ = render_frame(fr["position"], None, fr["radius"], None, colors, view="side", width=width,
-                              height=height, container=fr["container"], alive=fr["alive"])
+                              height=height, bounds=bounds, container=fr["container"], alive=fr["alive"])
         ax.imshow(img[:, :, ::-1])
         gone = float(d["mass"][~fr["alive"]].sum()) / total
         ax.set_title(f"t = {fr['time']:.2f} s, poured {gone:.0%}", fontsize=9)
