@@ -41,7 +41,7 @@ from taichi_dem.engine.walls import MeshError, helix_frame_np, helix_points_np, 
 from .angle_of_repose import MIX_NUMBER_FRACTIONS, MIX_RADII
 from .base import Scene
 from .builders import counts_by_number_fraction, random_fill, tags_by_height_layers
-from .canister_geometry import body_mesh, body_profile, insert_mesh, outline_segments
+from .canister_geometry import body_mesh, body_profile, converging_top, free_half_depth, insert_mesh, outline_segments
 from .containers import contact_law, contact_params, steps_dt
 
 TURNS_PER_DOSE = 3.36            # 2.24 s at 90 rpm (§5.3.1, §5.5.2)
@@ -50,8 +50,11 @@ N_PITCH_BINS = 15                # Fig 5.13: the density along the coil, one val
 PARAMS = (
     Param("length", 0.220, "m", "canister length (Table 5.2)", float, 0.05, 2.0),
     Param("height", 0.182, "m", "canister height (Table 5.2)", float, 0.05, 2.0),
-    Param("depth", 0.023, "m", "distance of the flat side walls: 23 mm in simulation (§5.5.2), 48 mm real",
-          float, 0.005, 0.5),
+    Param("depth", 0.023, "m", "distance of the flat side walls: 23 mm in simulation (§5.5.2), 48 mm real "
+          "(Table 5.2; deeper than the throat: converging walls down to it)", float, 0.005, 0.5),
+    Param("side_wall_angle", 10.0, "deg", "converging walls' angle from the vertical, from the side walls down to "
+          "the throat, when depth > the throat's diameter (§5.5.2: the real sidewalls \"converge to the throat "
+          "with a 10° angle\")", float, 1.0, 60.0),
     Param("throat_radius", 0.0115, "m", "throat and outlet radius (Table 5.2: diameter 23 mm)", float, 0.002, 0.2),
     Param("throat_length", 0.124, "m", "throat length L_T (Table 5.2)", float, 0.01, 2.0),
     Param("outlet_length", 0.017, "m", "outlet cylinder length L_OC (Table 5.2)", float, 0.001, 0.5),
@@ -105,13 +108,15 @@ PRESETS = {
     "DosG11": dict(screw=1, fill_mass=0.479),
     "DosG12": dict(screw=2, fill_mass=0.548),
     "DosG13": dict(screw=4, fill_mass=0.547),
-    "DosG14": dict(screw=3, fill_mass=0.548),   # screw 3, simulated here (the thesis: experiments only)
+    "DosG14": dict(screw=3, fill_mass=0.548),
+    # §5.6's "true canister geometry": DosG11 in the real 48 mm depth, side walls converging at 10 degrees
+    "DosG11_48mm": dict(screw=1, fill_mass=0.479, depth=0.048),   # screw 3, simulated here (the thesis: experiments only)
 }
 
 
 def geometry(v: dict) -> dict:
     """The dimensions :mod:`scenes.canister_geometry` takes (m, deg)."""
-    keys = ("length", "height", "depth", "throat_radius", "throat_length", "outlet_length", "weir_height",
+    keys = ("length", "height", "depth", "side_wall_angle", "throat_radius", "throat_length", "outlet_length", "weir_height",
             "shoulder_angle", "shoulder_foot", "coil_radius", "wire_radius", "cylinder_length", "cone_radius_front")
     return {k: v[k] for k in keys}
 
@@ -142,6 +147,9 @@ def check(v: dict):
     if 2 * (rmax + v["wire_radius"]) >= v["pitch"]:
         raise ParameterError(f"canister: a bead of radius {rmax:g} m could touch two turns of the coil (pitch "
                              f"{v['pitch']:g} m): one contact per bead and coil is assumed")
+    if v["depth"] > 2 * R * (1 + 1e-9) and converging_top(geometry(v)) > v["height"]:
+        raise ParameterError(f"canister: converging walls at {v['side_wall_angle']:g} deg from a depth of {v['depth']:g} m "
+                             f"reach z = {converging_top(geometry(v)):.4g} m, above the canister's height")
     try:
         body_profile(geometry(v))
     except ValueError as e:
@@ -168,10 +176,14 @@ def _inside(g: dict):
     over = 0.5 * (g["length"] - LT)
     ang = math.radians(g["shoulder_angle"])
 
+    sec = 1.0 / math.cos(math.radians(g["side_wall_angle"]))
+
     def inside(pts, r):
         x, y, z = pts[0]
         if not (r <= y <= D - r and 2 * R + r <= z <= g["height"] - r):
             return False
+        if abs(y - 0.5 * D) > float(free_half_depth(g, z)) - r * sec and float(free_half_depth(g, z)) < 0.5 * D:
+            return False                                            # behind a converging wall
         reach = min(over, max(z - z_foot, 0.0) / math.tan(ang))     # the shoulders' x at height z
         margin = r / math.sin(ang) if z > z_foot else r
         return -reach + margin <= x <= LT + reach - margin
@@ -187,7 +199,12 @@ def _fill(v: dict, g: dict, radii, rng) -> np.ndarray:
     zs = np.linspace(2 * g["throat_radius"], g["height"], 2001)
     width = np.interp(zs, [prof[0, 1], prof[1, 1], prof[2, 1], g["height"]],
                       [g["throat_length"], g["throat_length"], g["length"], g["length"]])
-    cum = np.concatenate([[0.0], np.cumsum(0.5 * (width[1:] + width[:-1]) * np.diff(zs))]) * g["depth"]
+    depth = 2 * free_half_depth(g, zs)                           # less between converging walls
+    if np.all(depth == g["depth"]):
+        cum = np.concatenate([[0.0], np.cumsum(0.5 * (width[1:] + width[:-1]) * np.diff(zs))]) * g["depth"]
+    else:
+        area = width * depth
+        cum = np.concatenate([[0.0], np.cumsum(0.5 * (area[1:] + area[:-1]) * np.diff(zs))])
     if cum[-1] < vol:
         raise ParameterError(f"canister: {v['fill_mass']:g} kg of beads at fill_packing {v['fill_packing']:g} do not "
                              f"fit above the throat ({cum[-1] * 1e6:.0f} cm^3 for {vol * 1e6:.0f} cm^3): lower the "

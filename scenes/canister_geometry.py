@@ -6,7 +6,11 @@ the back of the throat (x = 0) to the outlet, y across the depth, z up; the thro
 
 - The side walls y = 0 and y = depth are flat ("this simplification makes the longer sidewalls
   straight", §5.5.2) and are analytic planes of the scene, not triangles. In simulation the depth is
-  the throat diameter (23 mm), so they touch the throat along its axis height.
+  the throat diameter (23 mm), so they touch the throat along its axis height. A deeper canister (the
+  real one: 48 mm, Table 5.2) has converging walls instead below z_c: "the real canister sidewalls
+  converge to the throat with a 10° angle" (§5.5.2), planes ``side_wall_angle`` from the vertical
+  from the throat's rim (its axis height) up to the side walls, over the canister's length (above the
+  shoulders outside the throat).
 - The throat: a half cylinder of the throat radius below its axis (z = R), x in [0, L_T]; above the
   axis the side walls bound it. Its back wall (x = 0) closes it up to the throat's top (z = 2R).
 - Shoulders: two planes at ``shoulder_angle`` (50°) from the horizontal, rising from the throat's
@@ -64,6 +68,49 @@ def body_profile(g: dict) -> np.ndarray:
                      (LT + over, z_sh), (LT, z_foot), (LT, 2 * R)])
 
 
+def converging_top(g: dict) -> float:
+    """z (m) where the converging walls of a canister deeper than its throat meet the side walls
+    (the throat's axis height when it is not deeper)."""
+    R, D = g["throat_radius"], g["depth"]
+    if D <= 2 * R * (1 + 1e-9):
+        return R
+    return R + (0.5 * D - R) / math.tan(math.radians(g["side_wall_angle"]))
+
+
+def free_half_depth(g: dict, z):
+    """Half the free width across the depth (m) at height(s) z above the throat's top: D/2, or less
+    between the converging walls."""
+    R, D = g["throat_radius"], g["depth"]
+    z = np.asarray(z, float)
+    if D <= 2 * R * (1 + 1e-9):
+        return np.full(z.shape, 0.5 * D)
+    return np.minimum(0.5 * D, R + (z - R) * math.tan(math.radians(g["side_wall_angle"])))
+
+
+def _converging(g: dict, h: float):
+    """Triangles of the converging walls of a canister deeper than its throat: from the throat's rim
+    (y = D/2 -+ R at its axis height) up to the side walls at :func:`converging_top`, over the throat
+    (its rim's stations: the edges are shared) and, above the shoulders' foot, over the rest of the
+    canister's length."""
+    R, LT, D = g["throat_radius"], g["throat_length"], g["depth"]
+    yc, over = 0.5 * D, 0.5 * (g["length"] - LT)
+    z_c, z_foot = converging_top(g), body_profile(g)[1, 1]
+    zs = np.concatenate([_stations(R, min(z_foot, z_c), h)[:-1], _stations(min(z_foot, z_c), z_c, h)])
+    pieces = [(_stations(0.0, LT, h), zs)]
+    if z_c > z_foot:
+        upper = zs[zs >= z_foot - 1e-12]
+        pieces += [(_stations(-over, 0.0, h), upper), (_stations(LT, LT + over, h), upper)]
+    tris = []
+    for sgn in (-1.0, 1.0):
+        for xs, zz in pieces:
+            ys = yc + sgn * free_half_depth(g, zz)
+            for k in range(len(zz) - 1):
+                for xa, xb in zip(xs[:-1], xs[1:]):
+                    tris += _quad((xa, ys[k], zz[k]), (xb, ys[k], zz[k]), (xb, ys[k + 1], zz[k + 1]),
+                                  (xa, ys[k + 1], zz[k + 1]))
+    return _orient(tris, (0.5 * LT, yc, z_c))
+
+
 def _stations(a: float, b: float, h: float) -> np.ndarray:
     """Points from a to b at most h apart (both ends included)."""
     return np.linspace(a, b, max(1, int(math.ceil(abs(b - a) / h - 1e-9))) + 1)
@@ -88,6 +135,8 @@ def body_mesh(g: dict, n_around: int = 48, h: float = 0.004):
                 upper += _quad((xs[k], ya, zs[k]), (xs[k + 1], ya, zs[k + 1]), (xs[k + 1], yb, zs[k + 1]),
                                (xs[k], yb, zs[k]))
     tris += _orient(upper, centre)
+    if D > 2 * R * (1 + 1e-9):
+        tris += _converging(g, h)
     half = np.linspace(math.pi, 2 * math.pi, n_around // 2 + 1)   # the lower half circle, y from 0 to D
     ring = [(yc + R * math.cos(a), zc + R * math.sin(a)) for a in half]
     trough = []

@@ -158,3 +158,36 @@ def test_fig5_9_layers_are_those_of_the_settled_fill(quick):
         if layer + 1 < n:
             assert z[sel].max() <= z[tags == layer + 1].min()
     assert np.any(tags[inside] != generated[inside])                          # the fill moved as it settled
+
+
+@pytest.mark.parametrize("converging", [True, False])
+def test_a_canister_deeper_than_its_throat_holds_its_fill(converging, monkeypatch):
+    """The real 48 mm depth (Table 5.2): below z_c the side walls converge at 10 degrees to the throat's
+    rim, so the quick fill settles with the exit closed and no bead is lost, every one between the
+    converging walls. Control: without those walls beads fall through beside the throat."""
+    from taichi_dem.engine import Simulation, runtime
+    from taichi_dem.scenes import canister as C
+    from taichi_dem.scenes import canister_geometry as G
+
+    runtime.ensure(precision="f32")
+    if not converging:
+        monkeypatch.setattr(G, "_converging", lambda g, h: [])
+    v = {p.name: p.default for p in C.PARAMS}
+    v.update(C.PRESETS["quick"], depth=0.048)
+    sim = Simulation(C.build(v, np.random.default_rng(0)))
+    sim.step(int(round(v["settle_time"] / sim.dt)))
+    s = sim.read()
+    alive, x = s["alive"], s["position"]
+    beside = np.abs(x[alive, 1] - 0.024) - G.free_half_depth(C.geometry(v), x[alive, 2])
+    if converging:
+        assert alive.all()                                    # measured: 520 of 520
+        assert beside.max() < 0.0 and x[:, 2].min() > 0.0
+    else:
+        assert (~alive).sum() > 50                            # measured: 182 of 520 lost
+
+
+def test_a_deeper_canister_whose_converging_walls_pass_the_lid_is_refused(capsys):
+    assert cli_main(["run", "canister", "--preset", "quick", "--set", "depth=0.2", "--set", "side_wall_angle=5",
+                     "--out", "/tmp/never.h5"]) == 2
+    err = capsys.readouterr().err
+    assert "converging walls" in err and len(err.strip().splitlines()) == 1
