@@ -295,7 +295,21 @@ def test_shape_segregation_quick(ti_f32, tmp_path, capsys):
     assert np.isfinite(r["vsr"]) and 0.5 < r["vsr"] < 2.0
     assert np.isfinite(r["initial_vsr"]) and 0.7 < r["initial_vsr"] < 1.4   # poured mixed
     assert np.isfinite(r["vsr_mean"]) and r["vsr_window"] == pytest.approx([0.05, 0.15], abs=2e-3)
-    assert 0.0 <= r["top_half_long_fraction"] <= 1.0
-    assert 0.0 <= r["mean_angle_long"] <= 90.0 and "mean_angle_short" not in r
-    assert 0.01 < r["bed_height"] < 0.05
-    assert r["segregation"] in ("long_bottom", "long_top", "mixed")
+    # the final state's observables recomputed here from the run file's last frame, written out (eq 4.1
+    # with equal masses within a species, the bed's top as the mean top of its highest 5 %, the top half
+    # cut at half that height, Fig 4.7), not with the package's helpers
+    import h5py
+    with h5py.File(tmp_path / "shape_segregation.h5", "r") as f:
+        z = f["frames/position"][-1][:, 2] - f["frames/container_offset"][-1][2]
+        species, radius = f["particles/species"][()], f["particles/radius"][()]
+    long_ = species == 0
+    assert r["vsr"] == pytest.approx(z[long_].mean() / z[~long_].mean(), rel=1e-5)
+    tops = np.sort(z + radius)[::-1]
+    height = tops[:max(1, round(0.05 * len(z)))].mean()
+    assert r["bed_height"] == pytest.approx(height, rel=1e-5) and 0.01 < height < 0.05
+    upper = z > height / 2
+    assert r["top_half_long_fraction"] == pytest.approx(long_[upper].mean(), abs=1e-12)
+    ang, _ = _final_angles(tmp_path / "shape_segregation.h5")
+    assert r["mean_angle_long"] == pytest.approx(ang[long_].mean(), abs=1e-3) and "mean_angle_short" not in r
+    ref = r["vsr_mean"]                                   # §4.4's rule: segregated below 0.9 or above 1.1
+    assert r["segregation"] == ("long_bottom" if ref < 0.9 else "long_top" if ref > 1.1 else "mixed")
