@@ -54,13 +54,13 @@ def _analyze(path, capsys, *extra):
 
 
 def _quick(scene, tmp_path, capsys, keys):
-    """Run the quick preset into a file; ``taichi-dem analyze`` reports the same metrics as the run."""
+    """Run the quick preset into a file; ``taichi-dem analyze`` opens it and finds the run's metrics
+    ``keys`` and its frames. (analyze reads the metrics the run stored: comparing their values with the
+    run's would compare a number with itself. Each test recomputes its physics from the file instead.)"""
     path = tmp_path / f"{scene}.h5"
     r = run_scene(scene, "quick", progress=False, out=str(path))
     m = _analyze(path, capsys)
-    for k in keys:
-        assert m[k] == pytest.approx(r[k], nan_ok=True), k
-    assert m["frames"] >= 2
+    assert set(keys) <= set(m) and m["frames"] >= 2
     return r
 
 
