@@ -3,12 +3,13 @@
 residence_times             -- removal time minus insertion time
 spearman_rho                -- Spearman rank correlation, average ranks for ties
 fifo_rank_correlation       -- rank correlation of initial position vs removal time ("not FIFO")
+height_layers               -- layers of equal mass by height (the coloured layers of Fig 5.9)
 """
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["residence_times", "spearman_rho", "fifo_rank_correlation"]
+__all__ = ["residence_times", "spearman_rho", "fifo_rank_correlation", "height_layers"]
 
 
 def residence_times(left_time, insert_time=0.0):
@@ -75,3 +76,14 @@ def fifo_rank_correlation(initial_position, left_time, unremoved="last"):
     else:
         raise ValueError("unremoved must be 'last' or 'exclude'")
     return dict(rho=spearman_rho(xx, tt), n=int(xx.size), n_removed=int(gone.sum()))
+
+
+def height_layers(z, mass, n_layers: int) -> np.ndarray:
+    """Layer index 0..n_layers-1 (bottom to top) of equal total mass, from heights z (m) and masses (kg):
+    a bead's layer is the share of the mass at or below it, in n_layers steps. int32 (N,)."""
+    order = np.argsort(z)
+    cum = np.cumsum(np.asarray(mass, float)[order])
+    layer = np.minimum((cum - 1e-15) / cum[-1] * n_layers, n_layers - 1).astype(int)
+    tags = np.zeros(len(z), np.int32)
+    tags[order] = layer
+    return tags

@@ -9,6 +9,7 @@ import math
 
 import numpy as np
 
+from taichi_dem.analysis.discharge import height_layers
 from taichi_dem.engine.geometry import segment_distance_np
 from taichi_dem.engine.model import quat_from_axis_np
 from taichi_dem.engine.params import ParameterError
@@ -134,14 +135,7 @@ def counts_by_number_fraction(total: int, fractions) -> list[int]:
     return base.tolist()
 
 
-def tags_by_height_layers(z, mass, n_layers: int) -> np.ndarray:
-    """Layer index 0..n_layers-1 (bottom to top) of equal total mass, from heights z (m)."""
-    order = np.argsort(z)
-    cum = np.cumsum(np.asarray(mass, float)[order])
-    layer = np.minimum((cum - 1e-15) / cum[-1] * n_layers, n_layers - 1).astype(int)
-    tags = np.zeros(len(z), np.int32)
-    tags[order] = layer
-    return tags
+tags_by_height_layers = height_layers     # the fill's layer tags (analysis.discharge)
 
 
 def sphere_mass(diameter, density):

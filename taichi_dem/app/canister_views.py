@@ -19,9 +19,8 @@ import h5py
 import numpy as np
 
 from taichi_dem.analysis.canister_surface import surface_top, times_at_fractions
-from taichi_dem.analysis.discharge import fifo_rank_correlation
+from taichi_dem.analysis.discharge import fifo_rank_correlation, height_layers
 from taichi_dem.analysis.profile import ProfileError, profile_image
-from taichi_dem.scenes.builders import tags_by_height_layers
 
 FRACTIONS = tuple(round(0.1 * k, 1) for k in range(1, 10))
 FIG5_9_PANELS = 6
@@ -98,7 +97,7 @@ def settled_layers(path: str, n_layers: int | None = None):
     alive = fr["alive"]
     tags = np.full(len(alive), -1, np.int32)
     n = int(n_layers or cfg.get("n_layers", 6))
-    tags[alive] = tags_by_height_layers(fr["position"][alive, 2], d["mass"][alive], n)
+    tags[alive] = height_layers(fr["position"][alive, 2], d["mass"][alive], n)
     return k, tags, fr["position"][:, 2].copy()
 
 
