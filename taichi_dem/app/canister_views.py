@@ -81,10 +81,9 @@ def surface_angles(path: str, out_dir: str, fractions=FRACTIONS, x_range=None, w
     return rows
 
 
-def settled_layers(path: str, n_layers: int | None = None):
-    """(frame index, tags (N,), settled height z (N,) m) of the frame at the first dose's start (the
-    last at or before ``settle_time``): layers 0..n_layers-1 of equal mass, bottom up, among the beads
-    inside then (-1 for the others); None when the file has no such frame."""
+def _settled(path: str, n_layers: int | None = None):
+    """(run data of :func:`_read`, frame index, that frame, tags) of the frame at the first dose's start,
+    or None: what :func:`settled_layers`, :func:`settled_discharge` and :func:`fig5_9` share."""
     from taichi_dem.render.frames import read_run_frame
 
     d = _read(path)
@@ -98,21 +97,31 @@ def settled_layers(path: str, n_layers: int | None = None):
     tags = np.full(len(alive), -1, np.int32)
     n = int(n_layers or cfg.get("n_layers", 6))
     tags[alive] = height_layers(fr["position"][alive, 2], d["mass"][alive], n)
+    return d, k, fr, tags
+
+
+def settled_layers(path: str, n_layers: int | None = None):
+    """(frame index, tags (N,), settled height z (N,) m) of the frame at the first dose's start (the
+    last at or before ``settle_time``): layers 0..n_layers-1 of equal mass, bottom up, among the beads
+    inside then (-1 for the others); None when the file has no such frame."""
+    got = _settled(path, n_layers)
+    if got is None:
+        return None
+    _, k, fr, tags = got
     return k, tags, fr["position"][:, 2].copy()
 
 
 def settled_discharge(path: str) -> dict:
     """``discharge_rank_correlation_settled_height``: Spearman's rho of removal time against the height
     in the settled fill (+1: first in, first out; beads never removed rank last), and that frame's time."""
-    got = settled_layers(path)
+    got = _settled(path)
     if got is None:
         return {}
-    k, tags, z = got
-    d = _read(path)
+    d, k, fr, tags = got
     inside = tags >= 0
     if np.isfinite(d["left"][inside]).sum() < 2:
         return {}
-    rho = fifo_rank_correlation(z[inside], d["left"][inside])["rho"]
+    rho = fifo_rank_correlation(fr["position"][inside, 2], d["left"][inside])["rho"]
     return dict(discharge_rank_correlation_settled_height=float(rho), settled_frame_time=float(d["frame_time"][k]))
 
 
@@ -124,15 +133,14 @@ def fig5_9(path: str, out_png: str, panels: int = FIG5_9_PANELS, width: int = 96
     from taichi_dem.render.frames import material_bounds, read_run_frame
     from taichi_dem.render.renderer import render_frame
 
-    got = settled_layers(path)
+    got = _settled(path)
     if got is None:
         return None
-    k0, tags, _ = got
-    d = _read(path)
+    d, k0, settled, tags = got
     times = d["frame_time"]
     picks = np.unique(np.searchsorted(times, np.linspace(times[k0], times[-1], panels)).clip(k0, len(times) - 1))
     colors = colors_for("tag", tag=np.maximum(tags, 0))
-    bounds = material_bounds(read_run_frame(path, k0))      # every panel framed on the settled fill
+    bounds = material_bounds(settled)                         # every panel framed on the settled fill
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
