@@ -70,3 +70,24 @@ def test_drive_that_steps_itself_and_default_directory(ti_f32, tmp_path, monkeyp
     assert np.allclose(times, [0.003, 0.006, 0.009, 0.012, 0.015], atol=1e-9)
     assert all(p.startswith(os.path.join("renders", "hooktest")) for p in paths)
     assert os.path.isfile(os.path.join(tmp_path, paths[-1]))
+
+
+def test_images_survive_their_folder_removed_and_a_failed_write_stops_only_the_images(ti_f32, tmp_path, capsys):
+    import shutil
+
+    from taichi_dem.app.render_hook import attach_render_every
+
+    ctx = _ctx(tmp_path)
+    d = tmp_path / "renders" / "hooktest"
+    hook = attach_render_every(ctx, 0.01, str(d), width=160, height=90)
+    ctx.advance_to(0.02)
+    shutil.rmtree(d)                 # a user clears renders/ while the run goes on
+    ctx.advance_to(0.03)
+    assert sorted(os.listdir(d)) == ["frame_00003.png", "frame_00003.png.json"]
+    shutil.rmtree(d)
+    d.write_text("not a folder")     # nothing can be written there any more
+    ctx.advance_to(0.05)
+    paths = hook.finish()            # no traceback: the run reaches its end
+    assert abs(ctx.sim.time - 0.05) < 1e-9 and len(paths) == 4
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "t = 0.04 s" in err[0] and "goes on without images" in err[0]

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import os
 import re
+import sys
 
 from ..engine.params import ParameterError
 from ..io import OutputExistsError
@@ -73,6 +74,7 @@ class RenderEvery:
         self.t0 = float(ctx.sim.time)
         self.k = 0                               # index of the next render time t0 + k * every
         self.last_time = None
+        self.failed = None                       # the OSError that stopped the images, if any
         self._advance_to = ctx.advance_to        # the bound originals
         self._write_frame = ctx.write_frame
         ctx.advance_to = self.advance_to
@@ -96,17 +98,26 @@ class RenderEvery:
     def _eps(self) -> float:
         return 0.5 * float(self.ctx.sim.dt)
 
-    def render_now(self) -> str:
-        """Render the current state of ``ctx.sim`` as the next image; returns its path."""
+    def render_now(self) -> str | None:
+        """Render the current state of ``ctx.sim`` as the next image; returns its path, or None once
+        an image could not be written (``failed``: the error, told once on stderr; the run goes on,
+        its run file is what matters, and no later image is tried)."""
         sim = self.ctx.sim
+        self.last_time = float(sim.time)
+        if self.failed is not None:
+            return None
         s = sim.read()
         p = sim.model.particles
         container = offset_container(sim.model.container, s.get("container_offset", (0.0, 0.0, 0.0)))
-        path = self.writer.write(s["time"], s["position"], s["orientation"], p.radius, p.half_shaft,
-                                 species=p.species, tag=p.tag, velocity=s["velocity"], alive=s["alive"],
-                                 container=container)
-        self.last_time = float(sim.time)
-        return path
+        try:
+            return self.writer.write(s["time"], s["position"], s["orientation"], p.radius, p.half_shaft,
+                                     species=p.species, tag=p.tag, velocity=s["velocity"], alive=s["alive"],
+                                     container=container)
+        except OSError as e:
+            self.failed = e
+            print(f"warning: --render-every stopped at t = {sim.time:.4g} s: could not write an image in "
+                  f"{self.directory}/ ({e.strerror or e}); the run goes on without images", file=sys.stderr)
+            return None
 
     def maybe_render(self) -> str | None:
         """Render when the simulation has reached the next render time; skip the times it jumped past."""

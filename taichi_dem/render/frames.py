@@ -194,6 +194,7 @@ class ImageSequenceWriter:
                                    container=container, alive=alive, background_bgr=self.background_bgr)
         meta.update(time=float(time), frame=self.count, color=self.color)
         path = os.path.join(self.directory, f"{self.prefix}_{self.count:05d}.png")
+        os.makedirs(self.directory, exist_ok=True)      # again: the folder may have been removed mid-run
         write_png(path, image, meta)
         self.count += 1
         self.paths.append(path)
