@@ -33,7 +33,8 @@ from taichi_dem.analysis.discharge import fifo_rank_correlation
 from taichi_dem.analysis.dosing import (average_dose, cycle_interval_masses, cycle_windows, dose_masses, dose_masses_by_species,
                              npm)
 from taichi_dem.engine.contact import stiffness_factor
-from taichi_dem.engine.model import Model, Particles, Plane
+from taichi_dem.engine.diagnostics import MAX_STEP_FRACTION
+from taichi_dem.engine.model import G, Model, Particles, Plane
 from taichi_dem.engine.moving_walls import Coil, Mesh, Rotation, Sink
 from taichi_dem.engine.params import Param, ParameterError
 from taichi_dem.engine.walls import MeshError, helix_frame_np, helix_points_np, load_stl
@@ -154,6 +155,17 @@ def check(v: dict):
         body_profile(geometry(v))
     except ValueError as e:
         raise ParameterError(f"canister: {e}") from None
+    # the fill falls from its top to the throat's floor: refuse a time step at which that speed trips the
+    # run-time guard (a bead moving more than MAX_STEP_FRACTION of its diameter a step) minutes later
+    z_top = _fill_top(v, geometry(v), v["fill_mass"] / v["density"] / v["fill_packing"])
+    dt = v["contact_time"] / v["steps_per_contact"]
+    d_min = 2 * min(MIX_RADII) * v["size_scale"]
+    speed = math.sqrt(2 * G * z_top)
+    if speed * dt > MAX_STEP_FRACTION * d_min:
+        raise ParameterError(f"canister: a bead falling from the fill's top (z = {z_top:.3g} m) reaches {speed:.3g} m/s, "
+                             f"{speed * dt / d_min:.3g} of the smallest bead's diameter in a step of {dt:g} s (the "
+                             f"run-time guard stops a run at {MAX_STEP_FRACTION:g}): lower contact_time or raise "
+                             "steps_per_contact")
 
 
 def _bead_radii(v: dict, rng) -> np.ndarray:
@@ -190,12 +202,10 @@ def _inside(g: dict):
     return inside
 
 
-def _fill(v: dict, g: dict, radii, rng) -> np.ndarray:
-    """Loose random fill, uniform along the canister above its throat, up to the height that holds the
-    beads at ``fill_packing``."""
+def _fill_top(v: dict, g: dict, vol: float) -> float:
+    """z (m) of the top of a loose fill of volume ``vol`` (m^3, the beads' over ``fill_packing``) laid
+    above the throat; ParameterError when the canister cannot hold it."""
     prof = body_profile(g)
-    over = 0.5 * (g["length"] - g["throat_length"])
-    vol = float(np.sum(4.0 / 3.0 * math.pi * radii ** 3)) / v["fill_packing"]
     zs = np.linspace(2 * g["throat_radius"], g["height"], 2001)
     width = np.interp(zs, [prof[0, 1], prof[1, 1], prof[2, 1], g["height"]],
                       [g["throat_length"], g["throat_length"], g["length"], g["length"]])
@@ -209,7 +219,14 @@ def _fill(v: dict, g: dict, radii, rng) -> np.ndarray:
         raise ParameterError(f"canister: {v['fill_mass']:g} kg of beads at fill_packing {v['fill_packing']:g} do not "
                              f"fit above the throat ({cum[-1] * 1e6:.0f} cm^3 for {vol * 1e6:.0f} cm^3): lower the "
                              "mass or raise fill_packing")
-    z_top = float(np.interp(vol, cum, zs))
+    return float(np.interp(vol, cum, zs))
+
+
+def _fill(v: dict, g: dict, radii, rng) -> np.ndarray:
+    """Loose random fill, uniform along the canister above its throat, up to the height that holds the
+    beads at ``fill_packing``."""
+    over = 0.5 * (g["length"] - g["throat_length"])
+    z_top = _fill_top(v, g, float(np.sum(4.0 / 3.0 * math.pi * radii ** 3)) / v["fill_packing"])
     rmax = float(max(radii))
     lo = (-over, 0.0, 2 * g["throat_radius"])
     hi = (g["throat_length"] + over, g["depth"], max(z_top, 2 * g["throat_radius"] + 4 * rmax))

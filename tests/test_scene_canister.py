@@ -60,6 +60,9 @@ def test_nothing_pours_while_the_gate_is_closed_or_the_flow_has_stopped(quick):
     (["fill_mass=5"], "do not fit above the throat"),
     (["geometry=/nonexistent/canister.stl"], "no such file"),
     (["coil_length=0.2"], "reaches past the outlet"),
+    # the thesis' 479 g at t_c 1 ms: its top beads land at 1.8 m/s, 0.12 D_min a step; it was stopped
+    # by the run-time guard at t = 0.16 s, after the fill and the compile
+    (["fill_mass=0.479", "contact_time=1e-3"], "of the smallest bead's diameter in a step"),
 ])
 def test_bad_canister_is_refused_in_one_line(capsys, monkeypatch, setting, words):
     from taichi_dem.engine import runtime

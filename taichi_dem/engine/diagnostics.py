@@ -9,6 +9,10 @@ import taichi as ti
 from .model import quat_axis_np, spherocylinder_inertia
 
 
+MAX_OVERLAP_RATIO = 0.5     # check_health: the deepest overlap, in diameters of the particle
+MAX_STEP_FRACTION = 0.1     # check_health: the farthest move in one step, in diameters of the particle
+
+
 class RunawayError(FloatingPointError):
     """The state is no longer physical: runaway overlap or speed (see check_health)."""
 
@@ -81,8 +85,8 @@ class DiagnosticsMixin:
         """Fill state.overlap, state.contacts and state.elastic for the current state."""
         self._diagnose(self.nb, self.nb_cur, self.state.buffer, self.time)
 
-    def check_health(self, state: dict | None = None, max_overlap_ratio: float = 0.5,
-                     max_step_fraction: float = 0.1):
+    def check_health(self, state: dict | None = None, max_overlap_ratio: float = MAX_OVERLAP_RATIO,
+                     max_step_fraction: float = MAX_STEP_FRACTION):
         """Raise RunawayError when some particle overlaps by more than ``max_overlap_ratio`` of its
         diameter, or moves more than ``max_step_fraction`` of its diameter in one step (a kinetic energy
         the contacts cannot resolve); the message names the worst particle, the step and the time.
