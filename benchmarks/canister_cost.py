@@ -1,13 +1,20 @@
 """Cost of a step of the thesis canister (DosG11 by default) and the walls' share of it.
 
     python benchmarks/canister_cost.py [--preset DosG11] [--settle 0.3] [--steps 400] [--rounds 3] [--warmup 0.1]
-        [--threads 2] [--no-coil-skip] [--set key=value ...] [--json]
+        [--threads 2] [--no-coil-skip] [--set key=value ...] [--from RUN.h5] [--profile] [--json]
 
 Builds the preset, lets the fill fall for ``--settle`` simulated seconds with every wall, then times
 ``--steps`` steps from that state three ways, in ``--rounds`` interleaved rounds: with every wall
 (mesh walls, the coil turning, planes, sink), without the coil, and without the mesh walls (planes
 and sink only; the throat's beads then fall out of it). Prints the median particle-steps/s of each,
 and the coil's and the meshes' share of a step (stepping only, after each variant's compile).
+
+``--from RUN.h5`` takes the state of a canister run file's latest checkpoint instead of a fall: the
+run's own Simulation, springs and lists restored (the model is rebuilt from the file's parameters and
+seed, so a 479 g fill takes its 100 s of generation again). It is timed first, as it is, before the
+variants. ``--profile`` times that state on the launch path, each phase of a step its own kernel
+(Taichi's kernel profiler): the pair pass, the motion pass (the walls' forces and the integration),
+the rebuilds, and the host's share.
 """
 from __future__ import annotations
 
@@ -31,8 +38,16 @@ def main(argv=None) -> int:
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--no-coil-skip", action="store_true",
                     help="search the coil for every bead at every step (engine/canister_walls.py COIL_SKIP)")
+    ap.add_argument("--from", dest="run", default=None, metavar="RUN.h5",
+                    help="time the state of this canister run file's latest checkpoint (no fall)")
+    ap.add_argument("--profile", action="store_true",
+                    help="with --from: the restored state's time per phase, on the launch path")
+    ap.add_argument("--no-variants", action="store_true",
+                    help="with --from: time the restored state only (no rebuilt variants)")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
+    if a.profile and a.run is None:
+        ap.error("--profile needs --from RUN.h5")
 
     from taichi_dem import scenes
     from taichi_dem.engine import canister_walls
@@ -41,13 +56,26 @@ def main(argv=None) -> int:
     from taichi_dem.engine import Particles, Simulation, parse_set, runtime
 
     sc = scenes.get("canister")
-    values = sc.resolve(a.preset, {**parse_set(a.set), "settle_time": 0.0})   # the coil turns from t = 0
-    runtime.init(precision="f32", threads=a.threads)
-    model = sc.build(values, np.random.default_rng(0))
-    sim = Simulation(model)
-    t0 = time.perf_counter()
-    sim.step(max(1, int(round(a.settle / sim.dt))))
-    fall = time.perf_counter() - t0
+    restored = None
+    if a.run is not None:
+        values, seed, slot = _run_definition(a.run)
+        a.preset, a.settle = f"screw {values.get('screw')}, {values['fill_mass']:g} kg", None
+        runtime.init(precision="f32", threads=a.threads, kernel_profiler=a.profile)
+        model = sc.build(values, np.random.default_rng(seed))
+        sim = Simulation(model, steps_per_launch=1 if a.profile else None, persistent=False if a.profile else None)
+        restored = _restore(sim, a.run, slot, a.steps, a.rounds, a.profile)
+        fall = 0.0
+        if a.no_variants:
+            _report_restored(restored, a.json)
+            return 0
+    else:
+        values = sc.resolve(a.preset, {**parse_set(a.set), "settle_time": 0.0})   # the coil turns from t = 0
+        runtime.init(precision="f32", threads=a.threads)
+        model = sc.build(values, np.random.default_rng(0))
+        sim = Simulation(model)
+        t0 = time.perf_counter()
+        sim.step(max(1, int(round(a.settle / sim.dt))))
+        fall = time.perf_counter() - t0
     s = sim.read()
     p = model.particles
     alive = s["alive"]
@@ -80,14 +108,77 @@ def main(argv=None) -> int:
                steps=a.steps, threads=a.threads, variants=rows,
                coil_share=1.0 - rows["no coil"]["seconds_per_step"] / full,
                mesh_share=1.0 - rows["no mesh walls"]["seconds_per_step"] / full)
+    if restored is not None:
+        out["restored"] = restored
     if a.json:
         print(json.dumps(out))
     else:
-        print(f"canister {a.preset}: {parts.n} beads after {a.settle:g} s of falling (dt {sim.dt:.3g} s)")
+        where = f"from {a.run}" if a.run else f"after {a.settle:g} s of falling"
+        print(f"canister {a.preset}: {parts.n} beads {where} (dt {sim.dt:.3g} s)")
         for name, r in rows.items():
             print(f"  {name:14s} {1e3 * r['seconds_per_step']:8.3f} ms/step  {r['particle_steps_per_s']:.3g} particle-steps/s")
         print(f"  coil's share of a step {out['coil_share']:.1%}, mesh walls' share {out['mesh_share']:.1%}")
+        if restored is not None:
+            _report_restored(restored, False)
     return 0
+
+
+def _report_restored(restored: dict, as_json: bool) -> None:
+    if as_json:
+        print(json.dumps(dict(restored=restored)))
+        return
+    print(f"  the run's own state at t = {restored['time']:.4g} s ({restored['alive']} beads), as restored: "
+          f"{1e3 * restored['seconds_per_step']:.3f} ms/step, {restored['particle_steps_per_s']:.3g} "
+          f"particle-steps/s, {restored['rebuilds_per_step']:.3f} rebuilds a step")
+    for k, v in (restored.get("phases") or {}).items():
+        print(f"    {k:8s} {v['us_per_step']:9.1f} us/step  {v['share']:.1%}")
+
+
+def _run_definition(path: str):
+    """(values, seed, checkpoint slot) of a canister run file."""
+    from taichi_dem.io.runfile import latest_checkpoint, open_run
+
+    with open_run(path) as f:
+        if f.attrs.get("scene") not in ("canister", b"canister"):
+            raise SystemExit(f"canister_cost: {path} is not a canister run")
+        values = json.loads(f.attrs["config"])
+        slot, _ = latest_checkpoint(f)
+        if slot is None:
+            raise SystemExit(f"canister_cost: {path} holds no complete checkpoint")
+        return values, int(f.attrs["seed"]), slot
+
+
+def _restore(sim, path, slot, steps, rounds, profile) -> dict:
+    """Put the run file's checkpoint into ``sim``, time ``rounds`` x ``steps`` steps of it (the
+    median), and with ``profile`` each phase of a step. The beads it loses meanwhile pour as in the run."""
+    from taichi_dem.io.checkpoint import restore_checkpoint
+    from taichi_dem.io.runfile import open_run
+
+    with open_run(path) as f:
+        restore_checkpoint(sim, f["checkpoint"][slot])
+    alive = int(sim.read()["alive"].sum())
+    step = sim.step_phases if profile else sim.step
+    step(1)                                   # compile
+    if profile:
+        import taichi as ti
+        ti.profiler.clear_kernel_profiler_info()
+    rebuilds0, ts = sim.rebuilds, []
+    for _ in range(rounds):
+        t1 = time.perf_counter()
+        step(steps)
+        ts.append((time.perf_counter() - t1) / steps)
+    out = dict(time=float(sim.time), alive=alive, seconds_per_step=float(np.median(ts)), rounds=ts,
+               particle_steps_per_s=alive / float(np.median(ts)),
+               rebuilds_per_step=(sim.rebuilds - rebuilds0) / (steps * rounds))
+    if profile:
+        from taichi_dem.engine.phases import kernel_seconds
+
+        inside = kernel_seconds()
+        spent = {k: inside[k] for k in ("pairs", "motion", "rebuild")}
+        spent["host"] = max(0.0, sum(ts) * steps - sum(spent.values()))
+        total = sum(spent.values())
+        out["phases"] = {k: dict(us_per_step=1e6 * v / (steps * rounds), share=v / total) for k, v in spent.items()}
+    return out
 
 
 if __name__ == "__main__":

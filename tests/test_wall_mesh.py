@@ -5,7 +5,8 @@ import pytest
 import taichi as ti
 
 from taichi_dem.engine.walls.mesh import K, MeshWall, closest_point_on_triangle
-from taichi_dem.engine.walls.mesh_prep import bin_face_neighbourhoods, bin_faces, merge_vertices, prepare_mesh
+from taichi_dem.engine.walls.mesh_prep import (bin_face_neighbourhoods, bin_faces, bin_faces_in_reach, merge_vertices,
+                                               prepare_mesh)
 from taichi_dem.engine.walls.mesh_shapes import closest_point_on_triangle_np, mesh_contacts_np, plane_mesh, tube_mesh
 
 # f64 geometry: coordinates of order 1 carry rounding of ~1e-16; the closest-point arithmetic (a few
@@ -349,6 +350,50 @@ def test_bins_hold_every_face_within_reach(ti_f64):
         if len(ref["fid"]) <= K:
             np.testing.assert_array_equal(out["fid"][i, :k], ref["fid"])
             np.testing.assert_allclose(out["gap"][i, :k], ref["gap"], atol=TOL64, rtol=0)
+
+
+@pytest.mark.parametrize("cell, reach", [(0.1, 0.03), (0.1, 0.1), (0.05, 0.12)])
+def test_lists_in_reach_hold_every_face_within_reach_and_little_else(ti_f64, cell, reach):
+    """bin_faces_in_reach: every face within ``reach`` of a point is in the list of the point's
+    (clamped) cell, for points in the grid and outside it (brute force over all faces); no listed face
+    is farther from its cell's centre than the corners of the cell grown by reach + pad; with reach below
+    the cell the lists are shorter than the 27 cells'; the device query over them finds what the brute
+    force finds. A reach larger than the cell is allowed now."""
+    rng = np.random.default_rng(7)
+    v, f = triangle_soup(rng, 300, -0.2, 1.2)
+    prepared = prepare_mesh(v, f)
+    tri = prepared["tri"]
+    n = int(round(1.0 / cell))
+    lo, dims, pad = (0.0, 0.0, 0.0), (n, n, n), 0.01 * cell
+    start, ids = bin_faces_in_reach(prepared, lo, cell, dims, reach, pad)
+    assert start[0] == 0 and start[-1] == len(ids) and np.all(np.diff(start) >= 0)
+    pts = np.concatenate([rng.uniform(-0.3, 1.3, (600, 3)), rng.uniform(0.0, 1.0, (600, 3))])
+    for p in pts:
+        q, _ = closest_point_on_triangle_np(p, tri[:, 0], tri[:, 1], tri[:, 2])
+        near = set(np.flatnonzero(np.linalg.norm(q - p, axis=1) <= reach).tolist())
+        c = np.clip(np.floor((p - np.asarray(lo)) / cell).astype(int), 0, n - 1)
+        ci = (c[0] * n + c[1]) * n + c[2]
+        listed = ids[start[ci]:start[ci + 1]]
+        assert near <= set(listed.tolist()), (p, sorted(near - set(listed.tolist())))
+        assert np.all(np.diff(listed) > 0)
+        if np.all((c > 0) & (c < n - 1)):          # an inner cell: nothing far from it is listed
+            centre = np.asarray(lo) + (c + 0.5) * cell
+            qc, _ = closest_point_on_triangle_np(centre, tri[listed, 0], tri[listed, 1], tri[listed, 2])
+            # the test box is the cell grown by reach + pad: its corners are the farthest a listed face gets
+            assert np.all(np.linalg.norm(qc - centre, axis=1) <= 0.5 * np.sqrt(3) * (cell + 2 * (reach + pad)) + 1e-12)
+    if reach < cell:
+        _, nb = bin_face_neighbourhoods(prepared, lo, cell, dims, pad)
+        assert len(ids) < 0.8 * len(nb)
+    wall = MeshWall(prepared, lo, cell, dims, max_radius=reach)
+    out = wall.query(pts, reach)
+    for i in range(0, len(pts), 3):
+        ref = mesh_contacts_np(pts[i], reach, prepared)
+        assert out["count"][i] == len(ref["fid"])
+        if len(ref["fid"]) <= K:
+            np.testing.assert_array_equal(out["fid"][i, :len(ref["fid"])], ref["fid"])
+            np.testing.assert_allclose(out["gap"][i, :len(ref["fid"])], ref["gap"], atol=TOL64, rtol=0)
+    with pytest.raises(ValueError, match="max_radius"):
+        wall.query(pts[:1], 1.01 * reach)
 
 
 def test_overflow_is_reported(ti_f64):

@@ -15,7 +15,7 @@ K is also kept in the field ``overflow``).
 import numpy as np
 import taichi as ti
 
-from .mesh_prep import bin_face_neighbourhoods, default_merge_tol
+from .mesh_prep import bin_faces_in_reach, default_merge_tol
 
 K = 4                       # contacts per sphere returned by MeshWall.contacts
 REGION_FACE, REGION_AB, REGION_BC, REGION_CA, REGION_A, REGION_B, REGION_C = range(7)
@@ -82,8 +82,8 @@ class MeshWall:
     """A triangle mesh as Taichi fields, binned into a uniform grid, and the contact query of a sphere.
 
     prepared: :func:`~.mesh_prep.prepare_mesh`'s dict; lo, cell, dims: the grid (origin, cubic cell side
-    (m), (nx, ny, nz)); max_radius: the largest sphere radius that will be asked about (must be <= cell:
-    the 27 cells around a centre then hold every face within that radius); real: ti.f32 / ti.f64
+    (m), (nx, ny, nz)); max_radius: the largest sphere radius that will be asked about (each cell's list
+    holds every face within it of the cell); real: ti.f32 / ti.f64
     (default: Taichi's default float); pad (m): faces' boxes are grown by it when binned (default
     cell / 100, so that rounding the centre's cell never loses a face); merge_tol (m): two contact points
     closer than this are one contact (default 64 rounding units of the coordinates).
@@ -91,11 +91,11 @@ class MeshWall:
     Fields: ``face_a``, ``face_b``, ``face_c`` (vertex positions), ``face_normal`` (unit, particle side),
     ``face_edges`` (edge ids of ab, bc, ca), ``face_verts``, ``edge_verts``, ``edge_faces`` (-1:
     boundary), ``vertex_face_start`` / ``vertex_faces`` (CSR), ``nb_start`` / ``nb_faces`` (CSR, cell index
-    (ix ny + iy) nz + iz: the faces binned in the 27 cells around each cell, each once,
-    :func:`~.mesh_prep.bin_face_neighbourhoods`), ``overflow`` (i32 scalar: the largest uncapped contact
+    (ix ny + iy) nz + iz: the faces that may lie within max_radius of a point of the cell, ascending,
+    :func:`~.mesh_prep.bin_faces_in_reach`), ``overflow`` (i32 scalar: the largest uncapped contact
     count above K seen, 0 if none; :meth:`reset_overflow`).
     Host attributes: n_faces, n_edges, n_vertices, dims, lo, cell, pad, merge_tol, max_radius,
-    max_faces_per_cell (the longest neighbourhood list), n_bin_entries (entries of all lists).
+    max_faces_per_cell (the longest list), n_bin_entries (entries of all lists).
     """
 
     K = K
@@ -106,16 +106,15 @@ class MeshWall:
             real = ti.lang.impl.get_runtime().default_fp
         self.real = real
         cell = float(cell)
-        if not 0 < max_radius <= cell:
-            raise ValueError(f"max_radius {max_radius} must be in (0, cell = {cell}]: the 27 cells around a "
-                             f"centre must hold every face within the radius")
+        if not (0 < max_radius < float("inf") and cell > 0):
+            raise ValueError(f"max_radius {max_radius} and cell {cell} must be positive and finite")
         self.cell = cell
         self.max_radius = float(max_radius)
         self.pad = 0.01 * cell if pad is None else float(pad)
         self.dims = tuple(int(d) for d in dims)
         self.lo = tuple(float(x) for x in lo)
         self.inv_cell = 1.0 / cell
-        nb_start, face_ids = bin_face_neighbourhoods(prepared, lo, cell, self.dims, self.pad)
+        nb_start, face_ids = bin_faces_in_reach(prepared, lo, cell, self.dims, self.max_radius, self.pad)
         counts = np.diff(nb_start)
         self.max_faces_per_cell = int(counts.max())
         self.n_bin_entries = int(len(face_ids))
@@ -174,6 +173,9 @@ class MeshWall:
         pts = np.ascontiguousarray(np.asarray(points, dtype=npr).reshape(-1, 3))
         n = len(pts)
         rad = np.ascontiguousarray(np.broadcast_to(np.asarray(radius, dtype=npr), (n,)))
+        if n and float(rad.max()) > self.max_radius * (1 + 1e-6):
+            raise ValueError(f"radius {float(rad.max())} is above the mesh's max_radius {self.max_radius}: its "
+                             "lists would miss faces")
         out = dict(count=np.zeros(n, np.int32), gap=np.zeros((n, K), npr), normal=np.zeros((n, K, 3), npr),
                    point=np.zeros((n, K, 3), npr), fid=np.zeros((n, K), np.int32))
         if n:
@@ -295,9 +297,9 @@ class MeshWall:
         contact overlaps by radius - gap); normals ti.Matrix(K, 3): unit, from the wall to the particle;
         points ti.Matrix(K, 3): the contact points on the surface; fids ti.Vector(K, i32): feature ids
         (-1 in unused slots). Slots 0..min(count, K) - 1 are filled, in ascending feature id.
-        Visits the faces binned in the 27 cells around p's cell (each face once, from the one precomputed
-        list of p's cell), keeps the features within ``radius`` (gap <= radius) that are local minima of
-        the distance (module docstring)."""
+        Visits the faces of p's cell's one precomputed list (every face within ``max_radius`` of the
+        cell: ``radius`` must not exceed it), keeps the features within ``radius`` (gap <= radius) that
+        are local minima of the distance (module docstring)."""
         gaps = ti.Vector.zero(self.real, K)
         normals = ti.Matrix.zero(self.real, K, 3)
         points = ti.Matrix.zero(self.real, K, 3)

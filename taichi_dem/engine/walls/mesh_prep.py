@@ -339,3 +339,57 @@ def bin_face_neighbourhoods(prepared: dict, lo, cell: float, dims, pad: float = 
     nb_start = np.zeros(ncell + 1, dtype=np.int64)
     np.cumsum(counts, out=nb_start[1:])
     return nb_start.astype(np.int32), face[order].astype(np.int32)
+
+
+def _triangles_meet_boxes(v, lo, hi):
+    """Per row m, whether triangle v[m] (M, 3, 3) meets the box [lo[m], hi[m]] (M, 3): the separating
+    axis test (the box's 3 axes, the triangle's normal, the 9 edge-axis cross products)."""
+    ctr, h = 0.5 * (lo + hi), 0.5 * (hi - lo)
+    v = v - ctr[:, None, :]
+    sep = np.any(v.min(axis=1) > h, axis=1) | np.any(v.max(axis=1) < -h, axis=1)
+    n = np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0])
+    sep |= np.abs(np.einsum("ij,ij->i", n, v[:, 0])) > np.sum(h * np.abs(n), axis=1)
+    for j in range(3):
+        e = v[:, (j + 1) % 3] - v[:, j]
+        for axis in np.eye(3):
+            a = np.cross(np.broadcast_to(axis, e.shape), e)
+            p = np.einsum("mkj,mj->mk", v, a)
+            r = np.sum(h * np.abs(a), axis=1)
+            sep |= (p.min(axis=1) > r) | (p.max(axis=1) < -r)
+    return ~sep
+
+
+def bin_faces_in_reach(prepared: dict, lo, cell: float, dims, reach: float, pad: float = 0.0,
+                       max_entries: int = 50_000_000, chunk: int = 500_000):
+    """Per cell c of a grid (as :func:`bin_faces`), the faces that may lie within ``reach`` (m) of a
+    point of c: those meeting c's box grown by ``reach + pad`` (a border cell's box reaches out of the
+    grid without end, as points outside are clamped into it), by the separating axis test. CSR
+    ``(nb_start (C + 1,), nb_faces)``, each list ascending. A sphere of radius <= ``reach`` centred in c
+    reads one list that holds every face it can touch, and few more: where the 27 cells around c hold
+    every face within a cell, these hold only the faces near c itself (on the DosG11 canister's mesh,
+    12 against 33 on average over the cells that hold any). Cost: one test per (face, cell of its box
+    grown by ``reach + pad``)."""
+    dims = tuple(int(d) for d in dims)
+    dm = np.asarray(dims, dtype=np.int64)
+    lo = np.asarray(lo, dtype=np.float64).reshape(3)
+    grow = float(reach) + float(pad)
+    if not grow >= 0:
+        raise ValueError(f"reach {reach} and pad {pad} must be >= 0")
+    cmin, cmax = face_cell_ranges(prepared, lo, cell, dims, grow)
+    face, c = _cells_of_boxes(cmin, cmax, max_entries, f"(face, cell) entries: cells of {cell} m are too small")
+    tri = prepared["tri"]
+    far = 1e3 * (float(np.abs(tri).max(initial=0.0)) + float(np.abs(lo).max()) + cell * float(dm.max()))
+    keep = np.zeros(len(face), dtype=bool)
+    for s in range(0, len(face), chunk):
+        f, cc = face[s:s + chunk], c[s:s + chunk]
+        blo = np.where(cc == 0, -far, lo + cc * cell - grow)
+        bhi = np.where(cc == dm - 1, far, lo + (cc + 1) * cell + grow)
+        keep[s:s + chunk] = _triangles_meet_boxes(tri[f], blo, bhi)
+    face, c = face[keep], c[keep]
+    ncell = dims[0] * dims[1] * dims[2]
+    cid = (c[:, 0] * dims[1] + c[:, 1]) * dims[2] + c[:, 2]
+    order = np.lexsort((face, cid))
+    counts = np.bincount(cid, minlength=ncell)
+    nb_start = np.zeros(ncell + 1, dtype=np.int64)
+    np.cumsum(counts, out=nb_start[1:])
+    return nb_start.astype(np.int32), face[order].astype(np.int32)
