@@ -25,6 +25,11 @@ class Progress:
         self.t0 = _time.perf_counter()
         self.last = self.t0
         self.steps0 = 0
+        self.time0 = 0.0
+
+    def resume_from(self, sim_time: float, steps: int):
+        """Count rate and ETA from here (a resumed run: its clock and step count do not start at 0)."""
+        self.time0, self.steps0 = float(sim_time), int(steps)
 
     def update(self, sim_time: float, steps: int, force: bool = False):
         now = _time.perf_counter()
@@ -32,8 +37,9 @@ class Progress:
             return
         self.last = now
         wall = now - self.t0
-        rate = self.n * steps / wall if wall > 0 else 0.0
-        frac = sim_time / self.total if self.total > 0 else 1.0
+        rate = self.n * (steps - self.steps0) / wall if wall > 0 else 0.0
+        span = self.total - self.time0
+        frac = (sim_time - self.time0) / span if span > 0 else 1.0
         eta = max(0.0, wall * (1 - frac) / frac) if frac > 0 else float("nan")
         sys.stderr.write(f"\r  t = {sim_time:.4f} / {self.total:.4f} s  {rate:.3g} particle-steps/s  "
                          f"ETA {eta:.0f} s   ")

@@ -208,6 +208,7 @@ def run_scene(scene_name: str | None = None, preset: str | None = None, override
                                                       next_series=float(extra["next_series"]))
                 if restored["rng_state"] is not None:
                     rng.bit_generator.state = restored["rng_state"]
+                prog.resume_from(sim.time, sim.step_count)
                 for k in ("next_frame", "next_series", "next_checkpoint"):
                     setattr(ctx, k, float(extra[k]))
                 ctx.left_time = np.array(extra["left_time"], float)
