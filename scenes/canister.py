@@ -158,7 +158,7 @@ def check(v: dict):
     # the fill falls from its top to the throat's floor: refuse a time step at which that speed trips the
     # run-time guard (a bead moving more than MAX_STEP_FRACTION of its diameter a step) minutes later
     z_top = _fill_top(v, geometry(v), v["fill_mass"] / v["density"] / v["fill_packing"])
-    dt = v["contact_time"] / v["steps_per_contact"]
+    dt = steps_dt(v)
     d_min = 2 * min(MIX_RADII) * v["size_scale"]
     speed = math.sqrt(2 * G * z_top)
     if speed * dt > MAX_STEP_FRACTION * d_min:

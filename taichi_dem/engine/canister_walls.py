@@ -82,7 +82,7 @@ class CanisterWallsMixin:
                 prep = prepare_mesh(v, f, name=m.name)
             except MeshError as e:
                 raise ParameterError(str(e)) from None
-            cell = 2.1 * r_max                          # the 27 cells around a centre hold every face in reach
+            cell = 2.1 * r_max                          # each cell lists the faces within 1.05 r_max of it
             lo = v.min(axis=0) - cell
             dims = np.maximum(1, np.ceil((v.max(axis=0) + cell - lo) / cell).astype(int))
             self.mesh_walls.append(MeshWall(prep, lo, cell, dims, 1.05 * r_max, real=self.real))

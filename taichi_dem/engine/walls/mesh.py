@@ -83,7 +83,7 @@ class MeshWall:
 
     prepared: :func:`~.mesh_prep.prepare_mesh`'s dict; lo, cell, dims: the grid (origin, cubic cell side
     (m), (nx, ny, nz)); max_radius: the largest sphere radius that will be asked about (each cell's list
-    holds every face within it of the cell); real: ti.f32 / ti.f64
+    holds every face within that radius of the cell); real: ti.f32 / ti.f64
     (default: Taichi's default float); pad (m): faces' boxes are grown by it when binned (default
     cell / 100, so that rounding the centre's cell never loses a face); merge_tol (m): two contact points
     closer than this are one contact (default 64 rounding units of the coordinates).
