@@ -1,12 +1,12 @@
 """Triangle-mesh walls (engine/walls/mesh.py, mesh_prep.py): closest points, the one-contact rule on
-tessellated planes, tubes and corners against analytic walls, the bins (STL: test_wall_mesh_stl.py)."""
+tessellated planes, tubes and corners against analytic walls (the grid's lists: test_wall_mesh_bins.py; STL:
+test_wall_mesh_stl.py)."""
 import numpy as np
 import pytest
 import taichi as ti
 
 from taichi_dem.engine.walls.mesh import K, MeshWall, closest_point_on_triangle
-from taichi_dem.engine.walls.mesh_prep import (bin_face_neighbourhoods, bin_faces, bin_faces_in_reach, merge_vertices,
-                                               prepare_mesh)
+from taichi_dem.engine.walls.mesh_prep import merge_vertices, prepare_mesh
 from taichi_dem.engine.walls.mesh_shapes import closest_point_on_triangle_np, mesh_contacts_np, plane_mesh, tube_mesh
 
 # f64 geometry: coordinates of order 1 carry rounding of ~1e-16; the closest-point arithmetic (a few
@@ -282,118 +282,6 @@ def test_concave_corner_two_contacts_convex_edge_one(ti_f64):
     np.testing.assert_allclose(out["normal"][:, 0], np.c_[np.cos(ang), np.zeros(m), np.sin(ang)], atol=TOL64, rtol=0)
     for i in range(0, m, 10):
         assert len(mesh_contacts_np(pts[i], r, prepared)["gap"]) == 1
-
-
-def triangle_soup(rng, n, lo, hi):
-    c = rng.uniform(lo, hi, (n, 3))
-    v = (c[:, None, :] + rng.normal(size=(n, 3, 3)) * rng.uniform(0.02, 0.15, (n, 1, 1))).reshape(-1, 3)
-    return v, np.arange(3 * n).reshape(n, 3)
-
-
-def test_neighbourhood_lists_are_the_27_bins_walked_in_order():
-    """Each cell's neighbourhood list is what a walk over the 27 bins around it (ix, iy, iz ascending,
-    clamped to the grid, a face taken where first met) meets, in that order: brute force over every cell
-    of a grid that faces also overhang."""
-    rng = np.random.default_rng(11)
-    v, f = triangle_soup(rng, 120, -0.15, 0.75)
-    prepared = prepare_mesh(v, f)
-    lo, dims = (0.0, 0.0, 0.0), (6, 4, 5)
-    for cell, pad in ((0.12, 0.0), (0.2, 0.01)):
-        start, ids = bin_faces(prepared, lo, cell, dims, pad)
-        nb_start, nb = bin_face_neighbourhoods(prepared, lo, cell, dims, pad)
-        assert len(nb_start) == len(start) and nb_start[-1] == len(nb)
-        for ix in range(dims[0]):
-            for iy in range(dims[1]):
-                for iz in range(dims[2]):
-                    walk = []
-                    for jx in range(max(ix - 1, 0), min(ix + 2, dims[0])):
-                        for jy in range(max(iy - 1, 0), min(iy + 2, dims[1])):
-                            for jz in range(max(iz - 1, 0), min(iz + 2, dims[2])):
-                                cj = (jx * dims[1] + jy) * dims[2] + jz
-                                walk += [t for t in ids[start[cj]:start[cj + 1]] if t not in walk]
-                    c = (ix * dims[1] + iy) * dims[2] + iz
-                    assert nb[nb_start[c]:nb_start[c + 1]].tolist() == walk, (ix, iy, iz)
-        assert len(nb) > len(ids)
-
-
-def test_bins_hold_every_face_within_reach(ti_f64):
-    """Every face within ``cell`` of a point is binned in the 27 cells around the point's (clamped) cell,
-    also for faces and points outside the grid (brute force over all faces)."""
-    rng = np.random.default_rng(5)
-    v, f = triangle_soup(rng, 300, -0.2, 1.2)
-    prepared = prepare_mesh(v, f)
-    lo, cell, dims = (0.0, 0.0, 0.0), 0.1, (10, 10, 10)
-    start, ids = bin_faces(prepared, lo, cell, dims)
-    assert len(start) == 1001 and start[0] == 0 and start[-1] == len(ids) and np.all(np.diff(start) >= 0)
-    per_cell = [ids[start[c]:start[c + 1]] for c in range(1000)]
-    assert all(np.all(np.diff(x) > 0) for x in per_cell)
-    assert set(ids.tolist()) == set(range(len(f))), "faces outside the grid are clamped in, not lost"
-    tri = prepared["tri"]
-    pts = rng.uniform(-0.3, 1.3, (400, 3))
-    for p in pts:
-        q, _ = closest_point_on_triangle_np(p, tri[:, 0], tri[:, 1], tri[:, 2])
-        near = set(np.flatnonzero(np.linalg.norm(q - p, axis=1) <= cell).tolist())
-        c = np.clip(np.floor((p - lo) / cell).astype(int), 0, 9)
-        seen = set()
-        for ix in range(max(c[0] - 1, 0), min(c[0] + 2, 10)):
-            for iy in range(max(c[1] - 1, 0), min(c[1] + 2, 10)):
-                for iz in range(max(c[2] - 1, 0), min(c[2] + 2, 10)):
-                    seen.update(per_cell[(ix * 10 + iy) * 10 + iz].tolist())
-        assert near <= seen
-    # the device query over these bins finds what the brute-force reference finds
-    wall = MeshWall(prepared, lo, cell, dims, max_radius=cell)
-    out = wall.query(pts, cell)
-    for i in range(0, len(pts), 4):
-        ref = mesh_contacts_np(pts[i], cell, prepared)
-        assert out["count"][i] == len(ref["fid"])
-        k = min(K, len(ref["fid"]))
-        if len(ref["fid"]) <= K:
-            np.testing.assert_array_equal(out["fid"][i, :k], ref["fid"])
-            np.testing.assert_allclose(out["gap"][i, :k], ref["gap"], atol=TOL64, rtol=0)
-
-
-@pytest.mark.parametrize("cell, reach", [(0.1, 0.03), (0.1, 0.1), (0.05, 0.12)])
-def test_lists_in_reach_hold_every_face_within_reach_and_little_else(ti_f64, cell, reach):
-    """bin_faces_in_reach: every face within ``reach`` of a point is in the list of the point's
-    (clamped) cell, for points in the grid and outside it (brute force over all faces); no listed face
-    is farther from its cell's centre than the corners of the cell grown by reach + pad; with reach below
-    the cell the lists are shorter than the 27 cells'; the device query over them finds what the brute
-    force finds. A reach larger than the cell is allowed now."""
-    rng = np.random.default_rng(7)
-    v, f = triangle_soup(rng, 300, -0.2, 1.2)
-    prepared = prepare_mesh(v, f)
-    tri = prepared["tri"]
-    n = int(round(1.0 / cell))
-    lo, dims, pad = (0.0, 0.0, 0.0), (n, n, n), 0.01 * cell
-    start, ids = bin_faces_in_reach(prepared, lo, cell, dims, reach, pad)
-    assert start[0] == 0 and start[-1] == len(ids) and np.all(np.diff(start) >= 0)
-    pts = np.concatenate([rng.uniform(-0.3, 1.3, (600, 3)), rng.uniform(0.0, 1.0, (600, 3))])
-    for p in pts:
-        q, _ = closest_point_on_triangle_np(p, tri[:, 0], tri[:, 1], tri[:, 2])
-        near = set(np.flatnonzero(np.linalg.norm(q - p, axis=1) <= reach).tolist())
-        c = np.clip(np.floor((p - np.asarray(lo)) / cell).astype(int), 0, n - 1)
-        ci = (c[0] * n + c[1]) * n + c[2]
-        listed = ids[start[ci]:start[ci + 1]]
-        assert near <= set(listed.tolist()), (p, sorted(near - set(listed.tolist())))
-        assert np.all(np.diff(listed) > 0)
-        if np.all((c > 0) & (c < n - 1)):          # an inner cell: nothing far from it is listed
-            centre = np.asarray(lo) + (c + 0.5) * cell
-            qc, _ = closest_point_on_triangle_np(centre, tri[listed, 0], tri[listed, 1], tri[listed, 2])
-            # the test box is the cell grown by reach + pad: its corners are the farthest a listed face gets
-            assert np.all(np.linalg.norm(qc - centre, axis=1) <= 0.5 * np.sqrt(3) * (cell + 2 * (reach + pad)) + 1e-12)
-    if reach < cell:
-        _, nb = bin_face_neighbourhoods(prepared, lo, cell, dims, pad)
-        assert len(ids) < 0.8 * len(nb)
-    wall = MeshWall(prepared, lo, cell, dims, max_radius=reach)
-    out = wall.query(pts, reach)
-    for i in range(0, len(pts), 3):
-        ref = mesh_contacts_np(pts[i], reach, prepared)
-        assert out["count"][i] == len(ref["fid"])
-        if len(ref["fid"]) <= K:
-            np.testing.assert_array_equal(out["fid"][i, :len(ref["fid"])], ref["fid"])
-            np.testing.assert_allclose(out["gap"][i, :len(ref["fid"])], ref["gap"], atol=TOL64, rtol=0)
-    with pytest.raises(ValueError, match="max_radius"):
-        wall.query(pts[:1], 1.01 * reach)
 
 
 def test_overflow_is_reported(ti_f64):

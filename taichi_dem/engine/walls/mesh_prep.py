@@ -52,7 +52,7 @@ import numpy as np
 
 __all__ = ["MeshError", "load_stl", "merge_vertices", "check_triangles", "check_closed", "signed_volume",
            "flip_faces", "prepare_mesh", "feature_kind", "face_cell_ranges", "bin_faces",
-           "bin_face_neighbourhoods", "default_merge_tol",
+           "bin_faces_in_reach", "default_merge_tol",
            "AREA_RTOL"]
 
 # a triangle is degenerate when twice its area is below AREA_RTOL x (its longest edge)^2, i.e. when its
@@ -315,32 +315,6 @@ def default_merge_tol(prepared: dict, eps: float, length: float) -> float:
     return 64.0 * eps * (float(np.max(np.abs(prepared["vertices"]))) + float(length))
 
 
-def bin_face_neighbourhoods(prepared: dict, lo, cell: float, dims, pad: float = 0.0,
-                            max_entries: int = 50_000_000):
-    """Per cell c of the grid of :func:`bin_faces`, the faces binned in the 27 cells around c (clamped to the
-    grid), each once: CSR ``(nb_start (C + 1,), nb_faces)``. A sphere centred in c and no larger than a
-    cell then reads one list instead of 27 bins, and a cell with no face near it costs one lookup.
-
-    Order within a list: the order in which a loop over the 27 cells (ix, then iy, then iz ascending, each
-    bin's faces ascending, a face taken in the first of those cells that holds it) meets the faces, i.e.
-    by (first such cell, face id), so a caller sees the faces in the same order as one walking the bins.
-    Cost: one entry per (face, cell of its box grown by one cell), sorted once."""
-    dims = tuple(int(d) for d in dims)
-    dm = np.asarray(dims, dtype=np.int64)
-    cmin, cmax = face_cell_ranges(prepared, lo, cell, dims, pad)
-    face, c = _cells_of_boxes(np.maximum(cmin - 1, 0), np.minimum(cmax + 1, dm - 1), max_entries,
-                              f"(face, neighbouring cell) entries: cells of {cell} m are too small")
-    ncell = dims[0] * dims[1] * dims[2]
-    ref = np.maximum(cmin[face], c - 1)                  # the first cell of c's window that holds the face
-    cid = (c[:, 0] * dims[1] + c[:, 1]) * dims[2] + c[:, 2]
-    rid = (ref[:, 0] * dims[1] + ref[:, 1]) * dims[2] + ref[:, 2]
-    order = np.lexsort((face, rid, cid))
-    counts = np.bincount(cid, minlength=ncell)
-    nb_start = np.zeros(ncell + 1, dtype=np.int64)
-    np.cumsum(counts, out=nb_start[1:])
-    return nb_start.astype(np.int32), face[order].astype(np.int32)
-
-
 def _triangles_meet_boxes(v, lo, hi):
     """Per row m, whether triangle v[m] (M, 3, 3) meets the box [lo[m], hi[m]] (M, 3): the separating
     axis test (the box's 3 axes, the triangle's normal, the 9 edge-axis cross products)."""
@@ -365,8 +339,8 @@ def bin_faces_in_reach(prepared: dict, lo, cell: float, dims, reach: float, pad:
     point of c: those meeting c's box grown by ``reach + pad`` (a border cell's box reaches out of the
     grid without end, as points outside are clamped into it), by the separating axis test. CSR
     ``(nb_start (C + 1,), nb_faces)``, each list ascending. A sphere of radius <= ``reach`` centred in c
-    reads one list that holds every face it can touch, and few more: where the 27 cells around c hold
-    every face within a cell, these hold only the faces near c itself (on the DosG11 canister's mesh,
+    reads one list that holds every face it can touch, and few more: where the 27 cells around c (the lists
+    before these) hold every face within a cell, these hold only the faces near c itself (on the DosG11 canister's mesh,
     12 against 33 on average over the cells that hold any). Cost: one test per (face, cell of its box
     grown by ``reach + pad``)."""
     dims = tuple(int(d) for d in dims)
