@@ -155,3 +155,53 @@ def _kill_one(p, out, j, rnd, survived):
         return
     k, t_last, info = check_file(out, min_frames=0 if j == 0 else 1)
     survived.append((j, k, t_last and float(t_last), info["time"]))
+
+
+def test_a_rows_time_reaches_the_file_only_in_a_flush_after_its_values(tmp_path, monkeypatch):
+    """Within one flush HDF5 may write the datasets' new sizes in any order, so a kill -9 in the middle
+    of a flush keeps any subset of them: CI once read 15 frame times and 14 orientation rows. No flush
+    may lengthen a group's ``time`` together with another dataset of that group; values written beyond
+    the time (a kill between the two flushes) are cut on reading."""
+    from taichi_dem.io import RunWriter
+    from taichi_dem.io.runfile import read_run
+    from taichi_dem.engine.model import Particles
+
+    sizes, together = {}, []
+    flush = h5py.File.flush
+
+    def checked_flush(f):
+        now = {(g, k): ds.shape[0] for g in ("frames", "series") if g in f for k, ds in f[g].items()}
+        grown = {key for key, n in now.items() if n > sizes.get(key, 0)}
+        for g in ("frames", "series"):
+            if (g, "time") in grown and any(key[0] == g and key[1] != "time" for key in grown):
+                together.append(sorted(grown))
+        sizes.update(now)
+        return flush(f)
+
+    monkeypatch.setattr(h5py.File, "flush", checked_flush)
+    n = 5
+    parts = Particles(position=np.zeros((n, 3)), radius=np.full(n, 0.01), half_shaft=0.0, density=1.0, species=0)
+    path = tmp_path / "run.h5"
+    w = RunWriter(str(path), scene="t", preset=None, config={}, particles=parts)
+    w.write_series(0.0, {"kinetic_energy": 1.0, "top": 2.0})
+    w.begin_swmr()
+    rng = np.random.default_rng(1)
+    for k in range(4):
+        w.write_series(0.05 * (2 * k + 1), {"kinetic_energy": 1.0 + k, "top": 2.0})
+        w.write_series(0.1 * (k + 1), {"kinetic_energy": 1.5 + k, "top": 2.0})
+        w.write_frame(dict(time=0.1 * k, position=rng.normal(size=(n, 3)), orientation=np.tile([1.0, 0, 0, 0], (n, 1)),
+                           velocity=np.zeros((n, 3)), angular_velocity=np.zeros((n, 3)), alive=np.ones(n, bool),
+                           container_offset=np.zeros(3)))
+    w.write_series(0.9, {"kinetic_energy": 9.0, "top": 2.0})    # values written, its time not yet
+    w.f.flush()
+    killed = tmp_path / "killed.h5"
+    import shutil
+
+    shutil.copy(path, killed)                                     # as a kill -9 here would leave it
+    w.close()
+    assert not together, together
+    d = read_run(str(killed))
+    assert len(d["series"]["time"]) == 9 and {len(v) for v in d["series"].values()} == {9}
+    assert d["series"]["kinetic_energy"][-1] == 4.5 and len(d["frames"]["time"]) == 4
+    d = read_run(str(path))                                       # closed: the last row's time is in
+    assert d["series"]["time"][-1] == 0.9 and {len(v) for v in d["series"].values()} == {10}

@@ -9,7 +9,7 @@ import sys
 import h5py
 import numpy as np
 
-from ..io.runfile import open_run
+from ..io.runfile import open_run, read_series
 from .plotting import axis_label, tidy_log_axes, unit_of
 
 
@@ -48,7 +48,7 @@ def _read(path: str):
         attrs = {k: (v.decode() if isinstance(v, bytes) else v.item() if isinstance(v, np.generic) else v)
                  for k, v in f.attrs.items()}
         result = json.loads(attrs["result"]) if "result" in attrs else {}
-        series = {k: f["series"][k][()] for k in f["series"]} if "series" in f else {}
+        series = read_series(f)
         n_frames = int(f["frames/time"].shape[0]) if "frames/time" in f else 0
     return attrs, result, series, n_frames
 

@@ -19,6 +19,7 @@ import h5py
 import numpy as np
 
 from taichi_dem.analysis.dosing import cycle_interval_masses, cycle_windows, dose_masses, dose_masses_by_species, npm
+from taichi_dem.io.runfile import read_series
 
 N_INTERVALS = 8
 
@@ -32,7 +33,7 @@ def read_doses(path: str) -> dict:
         left = f["particles/left_time"][()]
         mass = f["particles/mass"][()]
         species = f["particles/species"][()]
-        series = {k: f["series"][k][()] for k in f["series"]}
+        series = read_series(f)
     t = series["time"]
     cycle = cfg["dose_time"] + cfg["rest_time"]
     result = json.loads(a["result"]) if "result" in a else {}

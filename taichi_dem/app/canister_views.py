@@ -21,6 +21,7 @@ import numpy as np
 from taichi_dem.analysis.canister_surface import surface_top, times_at_fractions
 from taichi_dem.analysis.discharge import fifo_rank_correlation, height_layers
 from taichi_dem.analysis.profile import ProfileError, profile_image
+from taichi_dem.io.runfile import read_series
 
 FRACTIONS = tuple(round(0.1 * k, 1) for k in range(1, 10))
 FIG5_9_PANELS = 6
@@ -31,7 +32,7 @@ def _read(path: str) -> dict:
         cfg = json.loads(f.attrs["config"])
         return dict(config=cfg, frame_time=f["frames/time"][()], mass=f["particles/mass"][()],
                     left=f["particles/left_time"][()],
-                    series={k: f["series"][k][()] for k in ("time", "poured_mass") if k in f["series"]})
+                    series=read_series(f, ("time", "poured_mass")))
 
 
 def front_range(cfg: dict) -> tuple:

@@ -23,6 +23,7 @@ import numpy as np
 from ..engine import Simulation, runtime
 from ..engine.params import ParameterError
 from ..io import OutputExistsError, RunWriter, get_json, latest_checkpoint, open_run, restore_checkpoint
+from ..io.runfile import read_series
 from ..io.faults import NoRoom
 from ..io.walls import wall_geometry
 from . import preflight
@@ -215,8 +216,7 @@ def run_scene(scene_name: str | None = None, preset: str | None = None, override
                 ctx.left_position = np.array(extra["left_position"], float).reshape(-1, 3)
                 writer.f["particles/left_time"][...] = ctx.left_time
                 writer.f["particles/left_position"][...] = ctx.left_position
-                ser = writer.f["series"]
-                ctx.history = {k: list(ser[k][()]) for k in ser}
+                ctx.history = {k: list(v) for k, v in read_series(writer.f).items()}
             else:
                 ctx.record_series()                 # t = 0: creates every series dataset
                 ctx.next_series = series_every

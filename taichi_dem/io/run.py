@@ -14,6 +14,7 @@ from collections.abc import Mapping
 import numpy as np
 
 from .runfile import open_run as _open_h5
+from .runfile import read_series
 
 
 def _text(v):
@@ -88,7 +89,7 @@ class Run:
             self.attrs = {k: _json(v) if isinstance(_text(v), str) and _text(v)[:1] in "{[" else _text(v)
                           for k, v in f.attrs.items()}
             self.particles = {k: f["particles"][k][()] for k in f.get("particles", {})}
-            self.series = {k: f["series"][k][()] for k in f.get("series", {})}
+            self.series = read_series(f)
             names = list(f["frames"]) if "frames" in f else []
         self.scene = str(self.attrs.get("scene", ""))
         self.preset = str(self.attrs.get("preset", "")) or None

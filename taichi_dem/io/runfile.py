@@ -18,7 +18,8 @@ Layout::
 Crash safety: the file is set up as ``RUN.h5.part`` (every dataset created, both checkpoint slots
 written), closed, renamed to ``RUN.h5`` and reopened in HDF5 SWMR-write mode, in which the library
 orders its metadata writes so that the file on disk is consistent after every flush; it is flushed
-after every frame. A ``kill -9`` at any moment leaves a file holding every frame flushed before it
+after every frame. A frame or series row counts once its time is written, and the times go in by a
+second flush after the one that holds the values (:meth:`RunWriter._commit`). A ``kill -9`` at any moment leaves a file holding every frame flushed before it
 (or, before the first frame, no ``RUN.h5`` at all). Such a file is still marked "open for writing"
 in its superblock: :func:`open_run` opens it anyway (SWMR read, else a copy with the mark cleared)
 and :func:`.repair.repair` clears the mark in place (``run --resume`` does). A checkpoint slot is marked
@@ -133,6 +134,7 @@ class RunWriter:
         self.reserve_bytes, self.reserve_path = int(reserve), None
         self.fault = None                  # the NoRoom of a failed write, until recover() succeeds
         self.durable_frames, self.durable_time, self.durable_checkpoint = 0, None, None
+        self._series_pending = []          # times of series rows whose values are written (see _commit)
 
     @contextlib.contextmanager
     def _room(self):
@@ -175,7 +177,7 @@ class RunWriter:
         if self.f is None:
             return False
         try:
-            self.f.flush()
+            self._commit()
         except Exception:
             return False
         self.fault = None
@@ -246,7 +248,7 @@ class RunWriter:
     def add_series(self, names):
         """Create the series datasets ``names`` (needed before :meth:`begin_swmr`)."""
         s = self.f["series"]
-        k = s["time"].shape[0]
+        k = s["time"].shape[0] + len(self._series_pending)
         for name in names:
             if name not in s:
                 s.create_dataset(name, shape=(k,), maxshape=(None,), dtype=np.float64, chunks=(1024,),
@@ -264,7 +266,7 @@ class RunWriter:
                 put_json(sg, "complete", {"step_count": -1, "time": float("nan")})
                 self.f.flush()
             save_checkpoint(sim, sg, **kw)
-            self.f.flush()
+            self._commit()
             put_json(g, "current", {"slot": slot, "step_count": int(sim.step_count), "time": float(sim.time)})
             self.f.flush()
         self.durable_checkpoint = float(sim.time)
@@ -290,7 +292,7 @@ class RunWriter:
     def _close_and_place(self):
         self._held = []
         name = self.f.filename
-        self.f.flush()
+        self._commit()
         self.f.close()
         self.f = None
         if name != self.path and name.endswith(".part"):
@@ -319,9 +321,7 @@ class RunWriter:
                 ds[k] = state[name]
             fr["container_offset"].resize(k + 1, axis=0)
             fr["container_offset"][k] = state["container_offset"]
-            fr["time"].resize(k + 1, axis=0)   # time last: a frame counts once its time is there
-            fr["time"][k] = state["time"]
-            self.f.flush()
+            self._commit(frame_time=float(state["time"]))
             self.durable_frames, self.durable_time = k + 1, float(state["time"])
             if self.want_xdmf:       # after the flush: the sidecar never lists a frame the file lacks
                 if self.xdmf is None:
@@ -335,7 +335,7 @@ class RunWriter:
 
     def _write_series(self, time: float, values: dict):
         s = self.f["series"]
-        k = s["time"].shape[0]
+        k = s["time"].shape[0] + len(self._series_pending)
         if not self.f.swmr_mode:
             self.add_series(values)
         for name, v in values.items():
@@ -347,15 +347,34 @@ class RunWriter:
         for name in s:
             if name != "time" and name not in values:
                 s[name].resize(k + 1, axis=0)
-        s["time"].resize(k + 1, axis=0)
-        s["time"][k] = time
+        self._series_pending.append(float(time))     # its time goes in at the next commit (module doc)
+
+    def _commit(self, frame_time: float | None = None):
+        """Flush what was written, then extend the ``time`` datasets (series rows written since the last
+        commit, and the frame at ``frame_time``) and flush again. Within one flush HDF5 may write the
+        datasets' new sizes in any order: a kill in the middle of one could leave a time row whose values
+        are not there. So a row's time reaches the file only after all its values are on disk; a row counts
+        once its time is there, and values beyond the time's length are dropped on reading and resume."""
+        self.f.flush()
+        if self._series_pending:
+            t = self.f["series/time"]
+            k = t.shape[0]
+            t.resize(k + len(self._series_pending), axis=0)
+            t[k:] = self._series_pending
+            self._series_pending = []
+        if frame_time is not None:
+            t = self.f["frames/time"]
+            k = t.shape[0]
+            t.resize(k + 1, axis=0)
+            t[k] = frame_time
+        self.f.flush()
 
     def set_attrs(self, **kw):
         if self.f is None:
             return
         with self._room():
             if self.f.swmr_mode:   # attributes cannot change in SWMR mode: reopen normally
-                self.f.flush()     # a failure here raises; one in close() would crash HDF5
+                self._commit()     # a failure here raises; one in close() would crash HDF5
                 self._held = []
                 self.f.close()
                 self.f = h5py.File(self.path, "a", libver=LIBVER)
@@ -453,9 +472,20 @@ def read_run(path: str) -> dict:
     with open_run(path) as f:
         out = {"attrs": {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}}
         out["config"] = json.loads(out["attrs"]["config"])
-        for g in ("particles", "frames", "series"):
+        for g in ("particles", "frames"):
             out[g] = {k: f[g][k][()] for k in f[g]} if g in f else {}
+        out["series"] = read_series(f)
     return out
+
+
+def read_series(f, names=None) -> dict:
+    """The series of an open run file as arrays, each cut to the length of ``time``: a row counts once
+    its time is written (a run killed between the two flushes of a commit leaves values beyond it)."""
+    g = f.get("series")
+    if g is None or "time" not in g:
+        return {}
+    n = g["time"].shape[0]
+    return {k: g[k][:n] for k in (g if names is None else names) if k in g}
 
 
 def latest_checkpoint(f):
