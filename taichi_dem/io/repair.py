@@ -19,8 +19,8 @@ def repair(path: str) -> dict:
     """Make a run file left by a killed run whole for every reader, on a copy that then replaces it:
     clear the "open for writing" mark (as ``h5clear -s``: h5py has no call for it, the superblock is
     rewritten with its checksum), drop a frame or series row whose time was never written (the
-    time is written last, in its own flush) and frames after the first whose time is not finite and increasing, check
-    that every dataset of the result reads. Returns what it did and kept: cleared, frames,
+    time is written last, in its own flush) and frames after the first whose time is not finite and
+    increasing, check that every dataset of the result reads. Returns what it did and kept: cleared, frames,
     dropped_frames, time (first, last), series_rows, dropped_series_rows, checkpoint ({step_count,
     time} or None), damaged (None, or what is damaged).
 
