@@ -18,6 +18,25 @@ def test_the_lattice_is_packed_without_overlaps():
     assert v["diameter"] + 2 * np.sqrt(3) * JITTER < SPACING < v["diameter"] * 1.001
 
 
+def test_layers_keep_the_depth_and_widen_the_bed():
+    from taichi_dem.app.bench_sized import bed_values
+    from taichi_dem.app.registry import as_registry
+    bed = as_registry(None).get("bed")
+    for n in (1000, 10_000, 1_000_000):
+        v = bed_values(bed, n, layers=22)
+        assert v["n_z"] == 22 and abs(v["n_x"] ** 2 * 22 - n) <= 22 * (2 * np.sqrt(n / 22) + 1)
+        assert v["box"] == pytest.approx((v["n_x"] + 1) * SPACING)
+
+
+def test_the_bench_floor_stays_still_past_the_bed_scenes_settle_time(ti_f32):
+    """The bed scene shakes its floor after settle_time: a bench past 1 s had its spheres bouncing
+    (rms 0.26 m/s, 0.03 contacts a sphere) before the bench set settle_time beyond any run."""
+    from taichi_dem.app.bench_sized import run_bench_sized
+    r = run_bench_sized(n=216, steps=2000, warmup=104_000, progress=False)
+    assert r["sim_time"] > 1.05 and r["mean_contacts"] > 1.2
+    assert r["rms_speed"] < 0.01
+
+
 def test_the_bench_bed_is_packed_after_its_warmup(ti_f32):
     from taichi_dem.app.bench_sized import run_bench_sized
     r = run_bench_sized(n=216, steps=50, warmup=1000, progress=False)
@@ -36,6 +55,9 @@ def test_the_bench_bed_is_packed_after_its_warmup(ti_f32):
     (["--steps", "10"], "go with --n N or --scene S"),
     (["--profile"], "--profile goes with --n N or --scene S"),
     (["--n", "100", "--set", "gap_over_length=0.1"], "--set goes with --scene S"),
+    (["--layers", "5"], "--layers goes with --n N"),
+    (["--scene", "bed", "--layers", "5"], "--layers goes with --n N"),
+    (["--n", "100", "--layers", "0"], "--layers must be between 1 and --n"),
 ])
 def test_bench_refuses_in_one_line(args, message):
     env = dict(os.environ, TAICHI_DEM_THREADS="1")
