@@ -6,7 +6,6 @@ disk fills up (no room for the run file) exits with code 4 (docs/faults.md).
 """
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import os
@@ -15,7 +14,8 @@ import sys
 from ..engine.params import ParameterError, describe, parse_set
 from ..engine.errors import WorkersStalled
 from .registry import as_registry
-from .picture_args import add_picture_args
+from .cli_parser import DELEGATED, _delegate, build_parser  # noqa: F401 (build_parser: tests, docs)
+from .file_commands import cmd_export, cmd_repair
 
 
 EXIT_NO_ROOM = 4    # the run file's disk is full (or a quota, or a file-size limit): docs/faults.md
@@ -219,7 +219,7 @@ def cmd_run(args, scenes) -> int:
 
 
 def _bench_sized(args, scenes) -> int:
-    from .bench_sized import check_n, describe, run_bench_sized
+    from .bench_sized import check_layers, check_n, describe, run_bench_sized
 
     if args.n is not None and args.scene is not None:
         raise ParameterError("bench: --n and --scene exclude each other")
@@ -231,6 +231,7 @@ def _bench_sized(args, scenes) -> int:
     if args.n is not None:
         try:
             check_n(args.n)
+            check_layers(args.n, args.layers)
         except ValueError as e:
             raise ParameterError(f"bench: {e}") from None
     else:
@@ -238,10 +239,12 @@ def _bench_sized(args, scenes) -> int:
         sc.resolve(args.preset or ("quick" if "quick" in sc.presets else None), parse_set(args.set))
     if args.set and args.scene is None:
         raise ParameterError("bench: --set goes with --scene S")
+    if args.layers is not None and args.n is None:
+        raise ParameterError("bench: --layers goes with --n N")
     r = run_bench_sized(n=args.n, scene_name=args.scene, preset=args.preset, overrides=parse_set(args.set),
                         steps=steps, warmup=args.warmup,
                         arch=args.arch, precision=args.precision, threads=args.threads, progress=not args.json,
-                        registry=scenes, profile=args.profile)
+                        registry=scenes, profile=args.profile, layers=args.layers)
     print(json.dumps(r) if args.json else describe(r))
     return 0
 
@@ -254,6 +257,8 @@ def cmd_bench(args, scenes) -> int:
         return _bench_sized(args, scenes)
     if args.profile or args.set:
         raise ParameterError(f"bench: {'--profile' if args.profile else '--set'} goes with --n N or --scene S")
+    if args.layers is not None:
+        raise ParameterError("bench: --layers goes with --n N")
     if args.preset is not None or args.steps is not None:
         raise ParameterError("bench: --preset and --steps go with --n N or --scene S (plain bench is the peers' bed)")
     r = run_bench(settle=args.settle, shake=args.shake, arch=args.arch, precision=args.precision,
@@ -306,114 +311,6 @@ def cmd_analyze(args, scenes=None) -> int:
     return analyze_run(args.run[0], json_only=args.json, plots=not args.no_plots, window=args.window)
 
 
-def _require_hdf5(path: str) -> None:
-    """An existing HDF5 file, or ParameterError in one line."""
-    import h5py
-
-    if not os.path.isfile(path):
-        raise ParameterError(f"{path}: no such run file")
-    if not h5py.is_hdf5(path):
-        raise ParameterError(f"{path}: not an HDF5 file")
-
-
-def cmd_export(args, scenes=None) -> int:
-    from ..io import open_run
-    from ..io.xdmf import write_xdmf
-
-    if not args.xdmf and not args.vtk:
-        raise ParameterError("export: say what to write (--xdmf, --vtk DIR)")
-    if args.every < 1:
-        raise ParameterError(f"export: --every {args.every}: must be 1 or more")
-    if args.vtk and os.path.exists(args.vtk) and not os.path.isdir(args.vtk):
-        raise ParameterError(f"export: --vtk {args.vtk}: exists and is not a folder")
-    _require_hdf5(args.run)
-    try:
-        f = open_run(args.run)
-    except OSError as e:
-        raise ParameterError(f"{args.run}: cannot open as a run file ({e})") from None
-    from ..io.salvage import READ_ERRORS
-
-    with f:
-        if "frames" not in f or "particles" not in f:
-            raise ParameterError(f"{args.run}: not a taichi-dem run file (no /frames, /particles)")
-        outline = None
-        try:
-            if "walls" not in f:           # a file from before /walls: the renderer's outline of the container
-                from ..render.framing import container_segments
-
-                c = f.attrs.get("container")
-                outline = container_segments(json.loads(c) if c else None)
-            done = {}
-            if args.xdmf:
-                done["xdmf"], done["frames"] = write_xdmf(f, args.run, args.out, outline=outline)
-            if args.vtk:
-                from ..io.vtu import export_vtk
-
-                stem = os.path.splitext(os.path.basename(args.run))[0]
-                done["pvd"], done["vtk_frames"] = export_vtk(f, args.vtk, stem, every=args.every)
-        except READ_ERRORS as e:
-            raise ParameterError(f"{args.run} is damaged: a part does not read ({str(e).splitlines()[0]}); "
-                                 f"'taichi-dem repair {args.run}' keeps what reads") from None
-    if args.json:
-        print(json.dumps(dict(done, run=args.run)))
-    else:
-        if "xdmf" in done:
-            print(f"wrote {done['xdmf']}: {done['frames']} frames of {args.run} (open it in ParaView with the XDMF "
-                  "Reader)")
-        if "pvd" in done:
-            print(f"wrote {done['pvd']} and {done['vtk_frames']} .vtu files beside it (every {args.every}. frame of "
-                  f"{args.run})")
-    return 0
-
-
-def cmd_repair(args, scenes=None) -> int:
-    import h5py
-
-    from ..io import repair
-    from ..io.xdmf import write_xdmf
-
-    from ..io.faults import BusyRunFile, check_not_busy
-
-    _require_hdf5(args.run)
-    try:
-        check_not_busy(args.run, "repair")
-    except BusyRunFile as e:
-        raise ParameterError(str(e)) from None
-    try:
-        r = repair(args.run)
-        with h5py.File(args.run, "r") as f:
-            if "frames" not in f or "particles" not in f:
-                raise ParameterError(f"{args.run}: not a taichi-dem run file (no /frames, /particles)")
-            r["xdmf"] = write_xdmf(f, args.run)[0]
-    except OSError as e:
-        raise ParameterError(f"{args.run}: cannot repair ({str(e).splitlines()[0]})") from None
-    r["run"] = args.run
-    if r["damaged"]:
-        if args.json:
-            print(json.dumps(r))
-        ck = r["checkpoint"]
-        span = f" (t = {r['time'][0]:.6g} to {r['time'][1]:.6g} s)" if r["time"] else ""
-        ckpt = f"the checkpoint at t = {ck['time']:.6g} s" if ck else "no checkpoint (none survived)"
-        return _err(f"{args.run} is damaged: {r['damaged']}; kept what reads: {r['frames']} frames{span} and "
-                    f"{ckpt}, now in {args.run}; the damaged original is {r['original']}")
-    if args.json:
-        print(json.dumps(r))
-        return 0
-    kept = f"kept {r['frames']} frames"
-    if r["time"]:
-        kept += f" (t = {r['time'][0]:.6g} to {r['time'][1]:.6g} s)"
-    if r["dropped_frames"]:
-        kept += f", dropped {r['dropped_frames']} unfinished"
-    ck = r["checkpoint"]
-    series = f"{r['series_rows']} series rows"
-    if r["dropped_series_rows"]:
-        series += f" (dropped {r['dropped_series_rows']} unfinished)"
-    mark = "cleared the open-for-write mark" if r["cleared"] else "was not marked open for writing"
-    ckpt = f"t = {ck['time']:.6g} s" if ck else "none"
-    print(f"{args.run}: {mark}; {kept}; {series}; newest checkpoint {ckpt}; wrote {r['xdmf']}")
-    return 0
-
-
 def _one_line_warnings():
     """A run file marked open for writing is reported in one line, ``taichi-dem: note: ...``."""
     import warnings
@@ -437,120 +334,6 @@ def cmd_sweep(args, scenes) -> int:
     from .sweep import cmd_sweep as sweep
 
     return sweep(args, scenes)
-
-
-def _delegate(module: str, func: str):
-    def run(argv) -> int:
-        import importlib
-
-        return importlib.import_module(module).__getattribute__(func)(argv)
-    return run
-
-
-DELEGATED = {
-    "render": ("taichi_dem.app.commands", "cli_render", "render one frame of a run file as a PNG"),
-    "view": ("taichi_dem.app.commands", "cli_view", "interactive window replaying a run (needs a display)"),
-    "profile": ("taichi_dem.app.commands", "cli_profile", "surface profile z(x) of a side-view image"),
-    "rod-angle": ("taichi_dem.app.commands", "cli_rod_angle", "mean rod angle with the horizontal from an image"),
-    "convergence": ("taichi_dem.app.convergence", "cli_convergence", "observables' error against run time at dt = t_c/n"),
-}
-
-
-def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="taichi-dem", description="DEM of spheres and spherocylinders in Taichi "
-                                "(after Ramaioli 2008). Run 'taichi-dem COMMAND -h' for a command's options.")
-    sub = p.add_subparsers(dest="command", metavar="COMMAND")
-    sub.add_parser("list", help="list the scenes")
-    s = sub.add_parser("show", help="every parameter of a scene with unit, default and range; "
-                       "of a run file with --config: the TOML that reruns it")
-    s.add_argument("scene", help="scene name, or a run file (with --config)")
-    s.add_argument("--config", action="store_true", help="with a run file: print its definition as a case file "
-                   "for 'run --config'")
-    s.add_argument("--json", action="store_true")
-    r = sub.add_parser("run", help="run a scene headless, writing an HDF5 run file")
-    r.add_argument("scene", nargs="?", default=None, help="scene name (not with --resume)")
-    r.add_argument("--config", default=None, metavar="CASE.toml",
-                   help="take scene, preset, [set] values, duration and output options from a TOML file "
-                        "(flags given here win; docs/config.md)")
-    r.add_argument("--resume", default=None, metavar="RUN.h5",
-                   help="continue this run file from its last checkpoint (by default to its original end; "
-                        "--duration S: for S more seconds)")
-    r.add_argument("--checkpoint-every", type=float, default=None, metavar="S",
-                   help="simulated seconds between checkpoints (default: a tenth of the duration; always at exit)")
-    r.add_argument("--preset", default=None, help="named parameter set (see 'show SCENE')")
-    r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a parameter (repeatable; of two --set for one KEY the last wins)")
-    r.add_argument("--duration", type=float, default=None, help="simulated time in s (default: the scene's)")
-    r.add_argument("--out", default=None, help="HDF5 run file (default runs/SCENE-PRESET.h5, or -2, -3, ... "
-                   "when taken; an existing --out is replaced only with --overwrite)")
-    r.add_argument("--frames-every", type=float, default=None, help="seconds between frames")
-    r.add_argument("--image", default=None, help="also render the last frame's side view to this PNG")
-    r.add_argument("--render-every", type=float, default=None, metavar="S",
-                   help="write a side view every S simulated seconds to renders/RUN/ (RUN: the run file's name)")
-    r.add_argument("--color", default="species", choices=("species", "tag", "speed"), help="colours of --image")
-    add_picture_args(r, "--image")
-    r.add_argument("--arch", default="cpu", choices=("cpu", "cuda", "vulkan"))
-    r.add_argument("--precision", default="f32", choices=("f32", "f64"))
-    r.add_argument("--threads", type=int, default=None, help="CPU threads (default: all cores)")
-    r.add_argument("--seed", type=int, default=0)
-    r.add_argument("--overwrite", action="store_true",
-                   help="replace an existing output file (and an earlier --render-every sequence)")
-    r.add_argument("--json", action="store_true", help="print one JSON object as the last line")
-    r.add_argument("--quiet", action="store_true", help="no progress line")
-    b = sub.add_parser("bench", help="particle-steps/s on the shared 'bed' benchmark")
-    b.add_argument("--settle", type=int, default=20000, help="pouring steps (as run_peers.sh)")
-    b.add_argument("--shake", type=int, default=20000, help="shaking steps")
-    b.add_argument("--arch", default="cpu", choices=("cpu", "cuda", "vulkan"))
-    b.add_argument("--precision", default="f32", choices=("f32", "f64"))
-    b.add_argument("--threads", type=int, default=None)
-    b.add_argument("--steps-per-launch", type=int, default=None, help="use the launch path (GPU style: two parallel loops a step) with this many steps fused per kernel call, instead of the CPU persistent kernel")
-    b.add_argument("--rod-feature", action="store_true", help="compile the rod code paths although unused")
-    b.add_argument("--n", type=int, default=None,
-                   help="a dense cube of about N spheres (the bed's) for --steps steps, instead of the peers' bed")
-    b.add_argument("--scene", default=None, help="a scene's preset (--preset, default quick) for --steps steps")
-    b.add_argument("--preset", default=None, help="with --scene")
-    b.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="with --scene: a parameter of the scene (repeatable), as for run")
-    b.add_argument("--steps", type=int, default=None, help="timed steps with --n or --scene (default 1000)")
-    b.add_argument("--warmup", type=int, default=1000, help="untimed steps before them (after the compile)")
-    b.add_argument("--profile", action="store_true",
-                   help="with --n or --scene: the time of each phase of a step (pair pass, motion pass, rebuilds, "
-                   "host), each phase its own kernel on the launch path")
-    b.add_argument("--json", action="store_true")
-    i = sub.add_parser("ibbm", help="inelastic bouncing ball model (thesis Fig 3.9)")
-    i.add_argument("--gamma", type=float, required=True, help="peak acceleration Gamma in g")
-    i.add_argument("--json", action="store_true")
-    a = sub.add_parser("analyze", help="the scene's metrics of a run file, with time-series plots")
-    a.add_argument("run", nargs="+", help="run file; several: repeated runs of one configuration (with --window) "
-                   "or rods_periodic runs (with --phase-diagram)")
-    a.add_argument("--window", nargs=2, type=float, metavar=("T0", "T1"),
-                   help="mean of every series over T0 < t <= T1 (s); with several runs, the ensemble mean, "
-                   "standard deviation and standard error over them")
-    a.add_argument("--phase-diagram", metavar="PNG", help="rods_periodic runs: the phase diagram of Fig 3.13 "
-                   "(peak fluctuant energy over U_R and U_V, coloured by VOR) into PNG")
-    a.add_argument("--doses", metavar="PNG", help="canister runs: their doses against the normalised poured mass "
-                   "in one plot (thesis Fig 5.11)")
-    a.add_argument("--json", action="store_true")
-    a.add_argument("--no-plots", action="store_true")
-    rp = sub.add_parser("repair", help="make a run file left by a killed run open in every tool (h5py, h5dump, "
-                        "ParaView): clear its open-for-write mark, drop unfinished frames")
-    rp.add_argument("run", help="HDF5 run file (of a run no longer running)")
-    rp.add_argument("--json", action="store_true")
-    e = sub.add_parser("export", help="files other tools read: the XDMF sidecar of a run file (ParaView, VisIt), "
-                       "VTK XML frames (.vtu/.pvd)")
-    e.add_argument("run", help="HDF5 run file")
-    e.add_argument("--xdmf", action="store_true", help="write RUN.xdmf beside RUN.h5, pointing into its datasets")
-    e.add_argument("--out", default=None, help="the sidecar's path (default: RUN.xdmf beside the run file)")
-    e.add_argument("--vtk", default=None, metavar="DIR",
-                   help="write the frames as VTK XML files: DIR/RUN_KKKKK.vtu and DIR/RUN.pvd (a copy of the data)")
-    e.add_argument("--every", type=int, default=1, help="with --vtk: every K-th frame (default 1)")
-    e.add_argument("--json", action="store_true")
-    from .sweep import add_parser as add_sweep_parser
-
-    add_sweep_parser(sub)
-    for name, (_, _, help_) in DELEGATED.items():
-        sub.add_parser(name, help=help_, add_help=False)
-    return p
 
 
 def main(argv=None, registry=None) -> int:
