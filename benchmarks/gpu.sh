@@ -18,9 +18,11 @@ case "$arch" in cuda|vulkan|cpu) ;; *) echo "gpu.sh: arch must be cuda, vulkan o
 if ! "$py" -c "import taichi_dem" 2>/dev/null; then
     echo "gpu.sh: taichi-dem is not importable by $py (pip install -e . first)" >&2; exit 2
 fi
-if [ "$arch" = cuda ]; then sizes=${SIZES:-"10000 100000 1000000 4000000"}; warm=1000; work=200000000
-elif [ "$arch" = cpu ]; then sizes=${SIZES:-"10000 100000"}; warm=1000; work=20000000
-else sizes=${SIZES:-"10000"}; warm=300; work=3000000; fi   # lavapipe: the GPU path on the CPU, slowly
+# beds 22 layers deep, wider as N grows (bench --layers): every size has landed after 2000 steps, where
+# a cube of 1e6 spheres (100 layers) is still landing after hundreds (benchmarks/size_series.py)
+if [ "$arch" = cuda ]; then sizes=${SIZES:-"10000 100000 1000000 4000000"}; warm=2000; work=200000000
+elif [ "$arch" = cpu ]; then sizes=${SIZES:-"10000 100000"}; warm=2000; work=20000000
+else sizes=${SIZES:-"10000"}; warm=2000; work=3000000; fi   # lavapipe: the GPU path on the CPU, slowly
 budget=${BUDGET_S:-470}
 scale=${STEPS_SCALE:-1}
 mkdir -p "$out"
@@ -50,7 +52,7 @@ bench() {   # bench CASE TIMEOUT_S ARGS...
 for n in $sizes; do
     # timed steps: about 2e8 particle-steps on a GPU, 2e7 on the CPU, 3e6 on lavapipe; 50 at least
     steps=$(( work / n * scale )); [ "$steps" -lt 50 ] && steps=50; [ "$steps" -gt 5000 ] && steps=5000
-    bench "bed-n$n" 240 --n "$n" --steps "$steps" --warmup "$warm"
+    bench "bed-n$n" 240 --n "$n" --layers 22 --steps "$steps" --warmup "$warm"
 done
 [ "$arch" != vulkan ] && bench "peers-bed" 240 --settle 4000 --shake 2000
 bench "rods_box-quick" 180 --scene rods_box --steps $(( 2000 * scale )) --warmup 100
