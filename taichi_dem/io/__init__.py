@@ -1,7 +1,7 @@
 """Run-file I/O: the HDF5 run file of SPEC §5 (format ``taichi-dem/1``) and the checkpoint inside it.
 
-Depends on the engine only (a checkpoint is a Simulation's fields). :mod:`.runfile` writes and
-opens run files (frames, series, particles that left); :mod:`.repair` and :mod:`.superblock` make a
+Depends on the engine only (a checkpoint is a Simulation's fields). :mod:`.runfile` writes run
+files (frames, series, particles that left) and :mod:`.reading` opens and reads them; :mod:`.repair` and :mod:`.superblock` make a
 killed run's file whole (the open-for-write mark); :mod:`.checkpoint`
 saves and restores a Simulation's complete state, contact history included. Exports to other
 formats (ParaView's XDMF) belong here too.
