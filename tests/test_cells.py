@@ -76,3 +76,37 @@ def test_capacity_overflow_grows_and_keeps_every_neighbour(ti_f64):
     assert sim.capacity_growths >= 1 and sim.nb.capacity > 2
     want, amb = brute_pairs(sim.read()["position"], m.particles.bounding_radius, sim.skin, None)
     assert sim.nb.pairs(sim.nb_cur) - amb == want
+
+
+def brute_pairs_xy(x, br, skin, period):
+    d = x[:, None, :] - x[None, :, :]
+    for k in range(2):
+        if period[k]:
+            d[..., k] -= period[k] * np.round(d[..., k] / period[k])
+    dist = np.linalg.norm(d, axis=2)
+    reach = br[:, None] + br[None, :] + skin
+    margin = np.abs(dist - reach) < 1e-9 * reach
+    i, j = np.nonzero(np.triu((dist < reach) & ~margin, 1))
+    return set(zip(i.tolist(), j.tolist())), {(a, b) for a, b in zip(*np.nonzero(np.triu(margin, 1)))}
+
+
+@pytest.mark.parametrize("period_y", [None, 0.012, 0.006])
+def test_lists_of_a_3_to_1_mix_equal_brute_force(ti_f64, period_y):
+    """A mix of radii 0.5-1.5 mm (the canister's 3:1): its lists are those of brute force, periodic x
+    of 14 cells, and y of 3 cells, or of 1, where a particle visits the one cell of the axis once."""
+    rng = np.random.default_rng(11)
+    n = 700
+    radius = rng.choice([0.0005, 0.001, 0.0015], n)
+    lo, hi = np.zeros(3), np.array([0.05, period_y or 0.012, 0.03])
+    pos = rng.uniform(lo + 0.0015, hi - 0.0015, (n, 3))           # overlaps allowed: only the lists are read
+    planes = box_planes((-1, -1, -0.01), (1, 1, 0.04))[4:] + ([] if period_y else box_planes((0, -0.01, 0),
+                                                                                              (0, 0.022, 0))[2:4])
+    m = model(particles(pos, radius), planes=planes, gravity=(0, 0, 0), periodic=(0.05, period_y),
+              domain=(lo - 0.01, hi + 0.01), skin=0.0004)
+    sim = Simulation(m)
+    if period_y == 0.006:
+        assert sim.grid.dims[1] == 1 and sim.grid.offsets[1] == (0, 1)
+    x = sim.read()["position"]
+    want, ambiguous = brute_pairs_xy(x, m.particles.bounding_radius, sim.skin, (0.05, period_y))
+    got = sim.nb.pairs(sim.nb_cur)
+    assert len(want) > 600 and (got - ambiguous) == want
