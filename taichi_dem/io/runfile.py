@@ -19,8 +19,9 @@ Crash safety: the file is set up as ``RUN.h5.part`` (every dataset created, both
 written), closed, renamed to ``RUN.h5`` and reopened in HDF5 SWMR-write mode, in which the library
 orders its metadata writes so that the file on disk is consistent after every flush; it is flushed
 after every frame. A frame or series row counts once its time is written, and the times go in by a
-second flush after the one that holds the values (:meth:`RunWriter._commit`). A ``kill -9`` at any moment leaves a file holding every frame flushed before it
-(or, before the first frame, no ``RUN.h5`` at all). Such a file is still marked "open for writing"
+second flush after the one that holds the values (:meth:`RunWriter._commit`). A ``kill -9`` at any
+moment leaves a file holding every frame flushed before it (or, before the first frame, no ``RUN.h5``
+at all). Such a file is still marked "open for writing"
 in its superblock: :func:`open_run` opens it anyway (SWMR read, else a copy with the mark cleared)
 and :func:`.repair.repair` clears the mark in place (``run --resume`` does). A checkpoint slot is marked
 incomplete before it is rewritten, so one of the two is always whole.
