@@ -205,3 +205,23 @@ def test_a_rows_time_reaches_the_file_only_in_a_flush_after_its_values(tmp_path,
     assert d["series"]["kinetic_energy"][-1] == 4.5 and len(d["frames"]["time"]) == 4
     d = read_run(str(path))                                       # closed: the last row's time is in
     assert d["series"]["time"][-1] == 0.9 and {len(v) for v in d["series"].values()} == {10}
+
+
+def test_a_resumed_file_drops_the_earlier_segments_result(tmp_path):
+    """A run stopped by SIGTERM writes its result (sim_time, doses so far); resumed and then killed, the
+    file must not keep that result as if it were its end: the canister's dose figures took its sim_time
+    and drew 5 doses of a file that held 17."""
+    from taichi_dem.io import RunWriter
+    from taichi_dem.engine.model import Particles
+
+    n = 3
+    parts = Particles(position=np.zeros((n, 3)), radius=np.full(n, 0.01), half_shaft=0.0, density=1.0, species=0)
+    path = str(tmp_path / "run.h5")
+    w = RunWriter(path, scene="t", preset=None, config={}, particles=parts)
+    w.write_series(0.0, {"kinetic_energy": 1.0})
+    w.set_attrs(result={"sim_time": 0.0, "interrupted": "SIGTERM"})
+    w.close()
+    w = RunWriter.reopen(path, after_time=0.0)
+    w.close()
+    with h5py.File(path, "r") as f:
+        assert "result" not in f.attrs and f["series/time"].shape[0] == 1

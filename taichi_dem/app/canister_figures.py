@@ -37,7 +37,8 @@ def read_doses(path: str) -> dict:
     t = series["time"]
     cycle = cfg["dose_time"] + cfg["rest_time"]
     result = json.loads(a["result"]) if "result" in a else {}
-    t_end = float(result.get("sim_time", t[-1] if len(t) else 0.0))     # a run still going: its last sample
+    # a run still going, or resumed and killed: its last sample (a result can be an earlier segment's)
+    t_end = max(float(result.get("sim_time", 0.0)), float(t[-1]) if len(t) else 0.0)
     n = int(np.floor((t_end - cfg["settle_time"]) / cycle + 1e-9))
     n = max(n, 0)
     starts, ends = cycle_windows(n, cfg["dose_time"], cfg["rest_time"], t_start=cfg["settle_time"])

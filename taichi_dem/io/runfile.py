@@ -238,6 +238,8 @@ class RunWriter:
             for ds in g.values():
                 if ds.shape[0] > keep:
                     ds.resize(keep, axis=0)
+        if "result" in self.f.attrs:   # the earlier segment's end: no longer the file's (the run writes its own)
+            del self.f.attrs["result"]
         self.f.flush()
         t = self.f["frames/time"]
         self.durable_frames = int(t.shape[0])
