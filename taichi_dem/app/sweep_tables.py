@@ -13,7 +13,7 @@ import json
 import math
 import os
 
-from .sweep import TIMING
+from .sweep_plan import TIMING
 
 # result keys that are not observables of the case (they are columns already, or say where and how it ran)
 NOT_OBSERVABLES = ("scene", "preset", "seed", "output", "arch", "precision", "resumed_from", "renders",
