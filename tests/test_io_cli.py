@@ -116,3 +116,14 @@ def test_output_into_a_closed_pipe_stops_quietly():
     err = p.stderr.read().decode()
     assert p.wait(timeout=120) == 1
     assert "Traceback" not in err and "BrokenPipe" not in err
+
+
+def test_live_particle_steps_counts_each_particle_until_it_left():
+    """Four particles, a segment from t = 2 to 4 s of 100 steps: one still in (100), one left at 3 s
+    (50), one before the segment (0), one at its end (100)."""
+    from taichi_dem.app.context import live_particle_steps
+
+    left = [np.nan, 3.0, 1.0, 4.0]
+    assert live_particle_steps(left, 2.0, 4.0, 100) == pytest.approx(250.0, rel=1e-12)
+    assert live_particle_steps([np.nan] * 4, 2.0, 4.0, 100) == 400.0
+    assert live_particle_steps(left, 2.0, 2.0, 0) == 0.0

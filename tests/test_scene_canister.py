@@ -197,3 +197,14 @@ def test_a_deeper_canister_whose_converging_walls_pass_the_lid_is_refused(capsys
                      "--out", "/tmp/never.h5"]) == 2
     err = capsys.readouterr().err
     assert "converging walls" in err and len(err.strip().splitlines()) == 1
+
+
+def test_the_rate_counts_a_poured_bead_only_until_it_left(quick):
+    """particle_steps_per_s counts the particle-steps of beads in the run: a bead poured at t_i takes
+    t_i / dt steps, not the run's, so the rate of a run whose doses pour beads is
+    below n * steps / wall by the poured beads' missing steps."""
+    r, left, _, _, _ = quick
+    dt = r["sim_time"] / r["steps"]
+    gone = np.isfinite(left)
+    steps_in = np.where(gone, np.round(left / dt), r["steps"])       # each bead's own count of steps
+    assert r["particle_steps_per_s"] * r["wall_time"] == pytest.approx(steps_in.sum(), rel=1e-3)

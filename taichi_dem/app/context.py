@@ -17,6 +17,17 @@ from fractions import Fraction
 import numpy as np
 
 
+def live_particle_steps(left_time, t_start: float, t_end: float, steps: int) -> float:
+    """Particle-steps of the segment [t_start, t_end] of ``steps`` steps, a particle counted only while
+    it is in the run: one removed at ``left_time`` (NaN: still in) counts the part of the segment before
+    that. Without removal it is n * steps."""
+    left = np.asarray(left_time, float)
+    if not t_end > t_start:
+        return float(len(left) * steps)
+    inside = (np.where(np.isnan(left), t_end, left) - t_start) / (t_end - t_start)
+    return float(steps * np.clip(inside, 0.0, 1.0).sum())
+
+
 class Progress:
     """A one-line progress report on stderr every ``every`` wall seconds: sim time, rate, ETA."""
 
@@ -31,13 +42,17 @@ class Progress:
         """Count rate and ETA from here (a resumed run: its clock and step count do not start at 0)."""
         self.time0, self.steps0 = float(sim_time), int(steps)
 
-    def update(self, sim_time: float, steps: int, force: bool = False):
+    def update(self, sim_time: float, steps: int, force: bool = False, left_time=None):
+        """``left_time`` (the run's removal times, NaN for a particle still in): the rate counts a
+        removed particle only up to its removal (:func:`live_particle_steps`); None: every particle."""
         now = _time.perf_counter()
         if not self.enabled or (now - self.last < self.every and not force):
             return
         self.last = now
         wall = now - self.t0
-        rate = self.n * (steps - self.steps0) / wall if wall > 0 else 0.0
+        n_steps = steps - self.steps0
+        done = self.n * n_steps if left_time is None else live_particle_steps(left_time, self.time0, sim_time, n_steps)
+        rate = done / wall if wall > 0 else 0.0
         span = self.total - self.time0
         frac = (sim_time - self.time0) / span if span > 0 else 1.0
         eta = max(0.0, wall * (1 - frac) / frac) if frac > 0 else float("nan")
@@ -228,7 +243,7 @@ class RunContext:
                          self.sample_times[0] if self.sample_times else math.inf)
             n = max(1, int(round((target - sim.time) / sim.dt)))
             sim.step(n)
-            self.progress.update(sim.time, sim.step_count)
+            self.progress.update(sim.time, sim.step_count, left_time=self.left_time)
         self._write_due(eps)
 
     def steps_to_next_output(self) -> int:

@@ -27,7 +27,7 @@ from ..io.runfile import read_series
 from ..io.faults import NoRoom
 from ..io.walls import wall_geometry
 from . import preflight
-from .context import Progress, RunContext, RunInterrupted, StopSignals
+from .context import Progress, RunContext, RunInterrupted, StopSignals, live_particle_steps
 from .registry import as_registry
 
 
@@ -225,7 +225,7 @@ def run_scene(scene_name: str | None = None, preset: str | None = None, override
                     ctx.write_checkpoint()
             if writer is not None:
                 writer.begin_swmr()
-            steps0 = sim.step_count
+            steps0, time0 = sim.step_count, sim.time
             interrupted = no_room = None
             try:
                 if stop.signum is not None:
@@ -250,7 +250,7 @@ def run_scene(scene_name: str | None = None, preset: str | None = None, override
             ctx.check_mass_balance()
             sim = ctx.sim
             renders = hook.finish() if hook is not None else None
-        prog.update(sim.time, sim.step_count, force=progress)
+        prog.update(sim.time, sim.step_count, force=progress, left_time=ctx.left_time)
         wall = _time.perf_counter() - t0
         steps = sim.step_count - steps0
         obs = scene.observables(sim, values, {k: np.asarray(v) for k, v in ctx.history.items()}) \
@@ -259,7 +259,8 @@ def run_scene(scene_name: str | None = None, preset: str | None = None, override
         m = ctx.mass_series()
         result = dict(scene=scene.name, preset=preset, n_particles=model.particles.n, steps=sim.step_count,
                       sim_time=sim.time, wall_time=wall,
-                      particle_steps_per_s=model.particles.n * steps / wall if wall > 0 else 0.0,
+                      particle_steps_per_s=live_particle_steps(ctx.left_time, time0, sim.time, steps) / wall
+                      if wall > 0 else 0.0,
                       output=out, arch=arch, precision=precision, seed=seed, **obs,
                       particles_left=int(np.isfinite(ctx.left_time).sum()), **m)
         if renders is not None:
