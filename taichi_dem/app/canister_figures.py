@@ -26,13 +26,15 @@ N_INTERVALS = 8
 
 def read_doses(path: str) -> dict:
     """Doses and their context from a canister run file: dict(config, doses (n,) kg, by_species (n, S),
-    npm (n,), starts (n,) s, window (n,) kg before each dose, interval (n, 8) kg, series, label)."""
+    npm (n,), starts (n,) s, window (n,) kg before each dose, interval (n, 8) kg, species_radius (S,) m: the
+    mean bead radius of each species, series, label)."""
     with h5py.File(path, "r") as f:
         a = dict(f.attrs)
         cfg = json.loads(a["config"])
         left = f["particles/left_time"][()]
         mass = f["particles/mass"][()]
         species = f["particles/species"][()]
+        radius = f["particles/radius"][()]
         series = read_series(f)
     t = series["time"]
     cycle = cfg["dose_time"] + cfg["rest_time"]
@@ -44,11 +46,14 @@ def read_doses(path: str) -> dict:
     starts, ends = cycle_windows(n, cfg["dose_time"], cfg["rest_time"], t_start=cfg["settle_time"])
     atol = 0.5 * float(a.get("dt", 1e-6))
     doses = dose_masses(left, mass, starts, ends, atol=atol)
+    n_species = int(species.max()) + 1
+    species_radius = np.array([radius[species == k].mean() if np.any(species == k) else np.nan
+                               for k in range(n_species)])
     preset = a.get("preset", "")
     preset = preset.decode() if isinstance(preset, bytes) else preset
     return dict(config=cfg, doses=doses,
-                by_species=dose_masses_by_species(left, mass, species, int(species.max()) + 1, starts, ends,
-                                                  atol=atol),
+                by_species=dose_masses_by_species(left, mass, species, n_species, starts, ends, atol=atol),
+                species_radius=species_radius,
                 npm=npm(doses, float(mass.sum())), starts=starts,
                 window=np.interp(starts, t, series["coil_window_mass"]) if n else np.zeros(0),
                 interval=cycle_interval_masses(left, mass, starts, cycle, N_INTERVALS, atol=atol),
@@ -85,7 +90,8 @@ def figures(path: str) -> list:
     fig, ax = plt.subplots(figsize=(6.5, 4))
     ax.plot(d["npm"], 1e3 * d["doses"], "o-", label="dose")
     for s in range(d["by_species"].shape[1]):
-        ax.plot(d["npm"], 1e3 * d["by_species"][:, s], "--", lw=0.8, label=f"species {s}")
+        ax.plot(d["npm"], 1e3 * d["by_species"][:, s], "--", lw=0.8,
+                label=f"species {s} (radius {1e3 * d['species_radius'][s]:.3g} mm)")
     ax.plot(d["npm"], 1e3 * d["window"], ":", color="k", label="in the coil's last 3.36 pitches before the dose")
     out.append(_finish(plt, fig, ax, f"{base}_fig5_10.png", "normalised poured mass NPM (eq 5.2)", "mass (g)",
                        f"canister {d['label']}: doses (thesis Fig 5.10)"))
