@@ -12,7 +12,7 @@ import pytest
 matplotlib.use("Agg")
 
 from taichi_dem.app.analyze import phase_figure, series_figure  # noqa: E402
-from taichi_dem.app.convergence import figure as convergence_figure  # noqa: E402
+from taichi_dem.app.convergence_cli import figure as convergence_figure  # noqa: E402
 from taichi_dem.app.plotting import axis_label, unit_of  # noqa: E402
 
 

@@ -21,7 +21,7 @@ DELEGATED = {
     "view": ("taichi_dem.app.commands", "cli_view", "interactive window replaying a run (needs a display)"),
     "profile": ("taichi_dem.app.commands", "cli_profile", "surface profile z(x) of a side-view image"),
     "rod-angle": ("taichi_dem.app.commands", "cli_rod_angle", "mean rod angle with the horizontal from an image"),
-    "convergence": ("taichi_dem.app.convergence", "cli_convergence", "observables' error against run time at dt = t_c/n"),
+    "convergence": ("taichi_dem.app.convergence_cli", "cli_convergence", "observables' error against run time at dt = t_c/n"),
 }
 
 
