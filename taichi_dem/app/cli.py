@@ -38,7 +38,7 @@ def _no_room_line(out: str, r: dict) -> str:
 
 def _exit_now(code: int) -> None:
     """End the process at once where a run file could not be closed (HDF5 would crash at exit)."""
-    from ..io.runfile import abandoned
+    from ..io.room import abandoned
 
     if abandoned():
         sys.stdout.flush()

@@ -26,7 +26,7 @@ in its superblock: :func:`open_run` opens it anyway (SWMR read, else a copy with
 and :func:`.repair.repair` clears the mark in place (``run --resume`` does). A checkpoint slot is marked
 incomplete before it is rewritten, so one of the two is always whole.
 
-No room (:mod:`.faults`): a write that fails for lack of space raises :class:`~.faults.NoRoom`
+No room (:mod:`.faults`, :mod:`.room`): a write that fails for lack of space raises :class:`~.faults.NoRoom`
 holding what the file durably has. While frames are written a reserve file ``RUN.h5.reserve``
 (:data:`RESERVE` bytes plus two frames) stands beside the run file; :meth:`RunWriter.recover` deletes
 it and writes again what the failed flush held, so that the final checkpoint and the result fit and
@@ -39,7 +39,6 @@ frame, extended after each frame's flush, rewritten whole at close.
 """
 from __future__ import annotations
 
-import contextlib
 import json
 import os
 
@@ -48,9 +47,10 @@ import numpy as np
 
 from .. import __version__
 from .checkpoint import checkpoint_info, json_default, put_json, save_checkpoint
-from .faults import NoRoom, no_room_errno, quiet_no_room_reports
+from .faults import NoRoom, quiet_no_room_reports
+from .room import RoomKeeper
 from .reading import OpenForWriteWarning, latest_checkpoint, open_run, read_run, read_series  # noqa: F401
-from .xdmf import XdmfAppender, sidecar_path, write_xdmf
+from .xdmf import XdmfAppender, write_xdmf
 
 FORMAT = "taichi-dem/1"   # the run-file contract of SPEC §5; bump on an incompatible change
 # HDF5 1.10 file format (the least SWMR needs), not the library's latest: h5py's HDF5 2.0 writes by
@@ -58,12 +58,6 @@ FORMAT = "taichi-dem/1"   # the run-file contract of SPEC §5; bump on an incomp
 LIBVER = ("v110", "v110")
 FRAME_FIELDS = {"position": 3, "orientation": 4, "velocity": 3, "angular_velocity": 3}
 RESERVE = 256 * 1024      # bytes kept free beside a run file being written, plus two frames (see module doc)
-_ABANDONED = []           # h5py files left unclosed after a write failed for lack of room
-
-
-def abandoned() -> bool:
-    """Whether a run file was left unclosed after a failed write (end the process with ``os._exit``)."""
-    return bool(_ABANDONED)
 
 
 def frame_bytes(n: int, precision: str = "f32") -> int:
@@ -75,7 +69,7 @@ class OutputExistsError(FileExistsError):
     pass
 
 
-class RunWriter:
+class RunWriter(RoomKeeper):
     def __init__(self, path: str, *, scene: str, preset: str | None, config: dict, particles, meta: dict | None = None,
                  overwrite: bool = False, precision: str = "f32", walls: dict | None = None, xdmf: bool = True):
         if os.path.exists(path) and not overwrite:
@@ -127,84 +121,6 @@ class RunWriter:
         self.f.create_group("series").create_dataset("time", shape=(0,), maxshape=(None,), dtype=np.float64,
                                                      chunks=(1024,))
         self.f.flush()
-
-    # ------------------------------------------------------------------ no room (module doc)
-    def _reset_room(self, reserve: int):
-        self.reserve_bytes, self.reserve_path = int(reserve), None
-        self.fault = None                  # the NoRoom of a failed write, until recover() succeeds
-        self.durable_frames, self.durable_time, self.durable_checkpoint = 0, None, None
-        self._series_pending = []          # times of series rows whose values are written (see _commit)
-
-    @contextlib.contextmanager
-    def _room(self):
-        """A write: one that fails for lack of room raises NoRoom (and no later write is tried)."""
-        if self.fault is not None:
-            raise self.fault
-        try:
-            yield
-        except Exception as e:
-            err = no_room_errno(e)
-            if err is None:
-                raise
-            self.fault = NoRoom(err, self.path, self.durable_frames, self.durable_time, self.durable_checkpoint)
-            raise self.fault from None
-
-    def _make_reserve(self):
-        path = self.path + ".reserve"
-        try:
-            with open(path, "wb") as fh:
-                if hasattr(os, "posix_fallocate"):
-                    os.posix_fallocate(fh.fileno(), 0, self.reserve_bytes)
-                else:                                   # pragma: no cover (not Linux)
-                    fh.write(b"\0" * self.reserve_bytes)
-        except OSError:
-            with contextlib.suppress(OSError):
-                os.unlink(path)
-            raise
-        self.reserve_path = path
-
-    def _drop_reserve(self):
-        if self.reserve_path is not None:
-            with contextlib.suppress(OSError):
-                os.unlink(self.reserve_path)
-            self.reserve_path = None
-
-    def recover(self) -> bool:
-        """After a NoRoom: delete the reserve and write what the failed flush held. True when the
-        file is whole again (later writes are tried again), False when there is still no room."""
-        self._drop_reserve()
-        if self.f is None:
-            return False
-        try:
-            self._commit()
-        except Exception:
-            return False
-        self.fault = None
-        t = self.f["frames/time"]
-        self.durable_frames = int(t.shape[0])
-        self.durable_time = float(t[-1]) if t.shape[0] else None
-        return True
-
-    def abandon(self):
-        """Stop writing without closing (see module doc): the file stays as the last good flush left it."""
-        self._drop_reserve()
-        if self.xdmf is not None:
-            with contextlib.suppress(OSError):
-                self.xdmf.close()
-            self.xdmf = None
-        if self.f is not None:
-            _ABANDONED.append((self.f, getattr(self, "_held", [])))
-            self.f, self._held = None, []
-        if self.fault is None:
-            self.fault = NoRoom(28, self.path, self.durable_frames, self.durable_time, self.durable_checkpoint)
-
-    def discard(self):
-        """Abandon a file not yet placed (``RUN.h5.part``, before the first frame) and delete it."""
-        placed = self.f is None or self.f.filename == self.path
-        self.abandon()
-        if not placed:
-            with contextlib.suppress(OSError):
-                os.unlink(self.path + ".part")
 
     @classmethod
     def reopen(cls, path: str, after_time: float, next_frame: float | None = None,
@@ -405,17 +321,6 @@ class RunWriter:
         except NoRoom:
             self.abandon()
             raise
-
-    @contextlib.contextmanager
-    def _room_ok(self):
-        """A write to the sidecar that may fail for lack of room without harm (its appended form stays)."""
-        try:
-            yield
-        except OSError as e:
-            if no_room_errno(e) is None:
-                raise
-            with contextlib.suppress(OSError):
-                os.unlink(sidecar_path(self.path) + ".tmp")
 
 
 def write_walls(f, walls: dict):
