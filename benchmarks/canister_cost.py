@@ -1,13 +1,16 @@
 """Cost of a step of the thesis canister (DosG11 by default) and the walls' share of it.
 
     python benchmarks/canister_cost.py [--preset DosG11] [--settle 0.3] [--steps 400] [--rounds 3] [--warmup 0.1]
-        [--threads 2] [--no-coil-skip] [--set key=value ...] [--from RUN.h5] [--profile] [--json]
+        [--threads 2] [--no-coil-skip] [--set key=value ...] [--from RUN.h5] [--profile] [--weightless] [--json]
 
 Builds the preset, lets the fill fall for ``--settle`` simulated seconds with every wall, then times
 ``--steps`` steps from that state three ways, in ``--rounds`` interleaved rounds: with every wall
 (mesh walls, the coil turning, planes, sink), without the coil, and without the mesh walls (planes
 and sink only; the throat's beads then fall out of it). Prints the median particle-steps/s of each,
 and the coil's and the meshes' share of a step (stepping only, after each variant's compile).
+Without the mesh walls a settled bed falls, and its lists rebuild more often than with them: with
+``--weightless`` the three variants run without gravity, so that the bed keeps its place and its
+contacts in all three (the restored state, timed first, keeps its gravity).
 
 ``--from RUN.h5`` takes the state of a canister run file's latest checkpoint instead of a fall: the
 run's own Simulation, springs and lists restored (the model is rebuilt from the file's parameters and
@@ -44,6 +47,12 @@ def main(argv=None) -> int:
                     help="with --from: the restored state's time per phase, on the launch path")
     ap.add_argument("--no-variants", action="store_true",
                     help="with --from: time the restored state only (no rebuilt variants)")
+    ap.add_argument("--weightless", action="store_true",
+                    help="the three variants without gravity: a settled bed then stays where it is without "
+                         "the mesh walls, whose share of a step is only measurable so")
+    ap.add_argument("--mesh-query", action="store_true",
+                    help="with --from: also time the mesh walls' contact search alone (MeshWall.query over "
+                         "every bead in the restored state, best of 7)")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
     if a.profile and a.run is None:
@@ -64,6 +73,8 @@ def main(argv=None) -> int:
         model = sc.build(values, np.random.default_rng(seed))
         sim = Simulation(model, steps_per_launch=1 if a.profile else None, persistent=False if a.profile else None)
         restored = _restore(sim, a.run, slot, a.steps, a.rounds, a.profile)
+        if a.mesh_query:
+            restored["mesh_query"] = _time_mesh_query(sim, restored["seconds_per_step"])
         fall = 0.0
         if a.no_variants:
             _report_restored(restored, a.json)
@@ -87,6 +98,9 @@ def main(argv=None) -> int:
     planes = [w for w in model.planes if getattr(w, "until", None) is None]
     variants = {"all walls": dict(planes=planes), "no coil": dict(planes=planes, coils=[]),
                 "no mesh walls": dict(planes=planes, meshes=[])}
+    if a.weightless:
+        for change in variants.values():
+            change["gravity"] = (0.0, 0.0, 0.0)
     sims = {}
     for name, change in variants.items():
         sims[name] = Simulation(dataclasses.replace(model, particles=parts, **change))
@@ -105,7 +119,7 @@ def main(argv=None) -> int:
                        rounds=[float(t) for t in ts]) for name, ts in times.items()}
     full = rows["all walls"]["seconds_per_step"]
     out = dict(preset=a.preset, coil_skip=not a.no_coil_skip, n_particles=int(parts.n), dt=sim.dt, settle_s=a.settle, settle_wall_s=fall,
-               steps=a.steps, threads=a.threads, variants=rows,
+               steps=a.steps, threads=a.threads, weightless=a.weightless, variants=rows,
                coil_share=1.0 - rows["no coil"]["seconds_per_step"] / full,
                mesh_share=1.0 - rows["no mesh walls"]["seconds_per_step"] / full)
     if restored is not None:
@@ -132,6 +146,32 @@ def _report_restored(restored: dict, as_json: bool) -> None:
           f"particle-steps/s, {restored['rebuilds_per_step']:.3f} rebuilds a step")
     for k, v in (restored.get("phases") or {}).items():
         print(f"    {k:8s} {v['us_per_step']:9.1f} us/step  {v['share']:.1%}")
+    mq = restored.get("mesh_query")
+    if mq:
+        print(f"  the mesh walls' contact search alone: {1e3 * mq['seconds']:.3f} ms over {mq['beads']} beads "
+              f"({mq['contacts']} touching a face), {mq['share_of_step']:.1%} of the step")
+
+
+def _time_mesh_query(sim, seconds_per_step: float) -> dict:
+    """The mesh walls' contact search (every mesh, every bead alive) timed alone, best of 7, and as a
+    share of a step of the same state. It leaves out the forces from the contacts found and their
+    springs, and it includes the copies of the points in and the contacts out, which a step does not
+    make."""
+    s = sim.read()
+    alive = s["alive"]
+    pts = s["position"][alive]
+    rad = sim.model.particles.radius[alive]
+    walls = sim.mesh_walls
+    for w in walls:
+        w.query(pts, rad)                     # compile
+    best, touching = float("inf"), 0
+    for _ in range(7):
+        t1 = time.perf_counter()
+        outs = [w.query(pts, rad) for w in walls]
+        best = min(best, time.perf_counter() - t1)
+        touching = int(sum((o["count"] > 0).sum() for o in outs))
+    return dict(seconds=best, beads=int(alive.sum()), contacts=touching, meshes=len(walls),
+                share_of_step=best / seconds_per_step)
 
 
 def _run_definition(path: str):
