@@ -14,8 +14,7 @@ import numpy as np
 import pytest
 
 from taichi_dem.app.cli import main
-from taichi_dem.app.sweep_plan import parse_seeds, plan
-from taichi_dem.app.sweep_plan import TIMING
+from taichi_dem.app.sweep_plan import TIMING, parse_seeds, plan
 from taichi_dem.io import latest_checkpoint, open_run
 from taichi_dem.scenes import get
 
