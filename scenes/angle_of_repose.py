@@ -374,9 +374,6 @@ def drive(ctx) -> dict:
     ke_free = 0.5 * float(np.sum(p1.mass[free] * np.sum(s["velocity"][free] ** 2, axis=1)))
     out = measure(v, s, p1.radius)
     out.pop("images")
-    # the runner reports time and steps from the Simulation it built: give it both steps' totals
-    sim1.step_count += sim2.step_count
-    sim1.time = sim2.time
     out.update(thesis_angle_deg=THESIS_ANGLE_DEG, n_beads=int(p1.n), n_base_layer=int(base.sum()),
                n_heap=int(free.sum()), n_removed=removed, settled_column_height=column,
                kinetic_energy_heap=ke_free, kinetic_energy=e["kinetic"] + e["rotational"])

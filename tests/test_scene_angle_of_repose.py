@@ -24,6 +24,10 @@ def test_quick_heap_angle_image_vs_positions(ti_f32):
     assert r["n_base_layer"] > 100 and r["n_removed"] > 100 and r["n_heap"] > 300
     assert r["heap_height"] > 3 * 2 * 0.375e-3                 # measured: 2.8 mm, 3.8 small-bead diameters
     assert abs(r["sim_time"] - 0.4) < 1e-6                   # both steps, reported through the runner
+    # the steps of both Simulations (the ring raised, then lowered): 0.4 s at the model's dt
+    v = scenes.get("angle_of_repose").resolve("quick", {})
+    dt = scenes.get("angle_of_repose").build(v, np.random.default_rng(0)).dt
+    assert r["steps"] == round(0.4 / dt)                      # measured before the fix: 3000 of 4000
 
 
 def test_parameter_errors_are_one_line():

@@ -76,6 +76,7 @@ class RunContext:
 
     def __init__(self, scene, values, sim, writer, duration, frames_every, series_every, progress,
                  checkpoint_every=None, rng=None):
+        self._sim, self._steps_before, self._count0 = None, 0, 0
         self.scene, self.values, self.sim, self.writer = scene, values, sim, writer
         self.duration, self.frames_every, self.series_every = duration, frames_every, series_every
         self.progress = progress
@@ -98,7 +99,12 @@ class RunContext:
     @sim.setter
     def sim(self, sim):
         """Also a Simulation a drive swaps in steps through the guard: every run loop, the generic one
-        or a scene's drive(), stops after the step during which a signal came."""
+        or a scene's drive(), stops after the step during which a signal came. The steps the one before
+        took while it was the context's stay counted (:meth:`steps_done`)."""
+        if sim is not self._sim:
+            if self._sim is not None:
+                self._steps_before += self._sim.step_count - self._count0
+            self._count0 = sim.step_count
         self._sim = sim
         if getattr(sim, "_run_guard", None) is not self:
             step = sim.step
@@ -109,6 +115,11 @@ class RunContext:
                     raise RunInterrupted(self.stop.signum)
             sim.step = guarded_step
             sim._run_guard = self
+
+    def steps_done(self) -> int:
+        """Steps of the run so far: the current Simulation's count, plus the steps of every one a drive
+        swapped out, each counted while it was the context's (a resumed run's restored count included)."""
+        return self._steps_before + self._sim.step_count - self._count0
 
     @property
     def mass(self) -> np.ndarray:
@@ -243,7 +254,7 @@ class RunContext:
                          self.sample_times[0] if self.sample_times else math.inf)
             n = max(1, int(round((target - sim.time) / sim.dt)))
             sim.step(n)
-            self.progress.update(sim.time, sim.step_count, left_time=self.left_time)
+            self.progress.update(sim.time, self.steps_done(), left_time=self.left_time)
         self._write_due(eps)
 
     def steps_to_next_output(self) -> int:

@@ -209,7 +209,7 @@ def run_scene(scene_name: str | None = None, preset: str | None = None, override
                                                       next_series=float(extra["next_series"]))
                 if restored["rng_state"] is not None:
                     rng.bit_generator.state = restored["rng_state"]
-                prog.resume_from(sim.time, sim.step_count)
+                prog.resume_from(sim.time, ctx.steps_done())
                 for k in ("next_frame", "next_series", "next_checkpoint"):
                     setattr(ctx, k, float(extra[k]))
                 ctx.left_time = np.array(extra["left_time"], float)
@@ -225,7 +225,7 @@ def run_scene(scene_name: str | None = None, preset: str | None = None, override
                     ctx.write_checkpoint()
             if writer is not None:
                 writer.begin_swmr()
-            steps0, time0 = sim.step_count, sim.time
+            steps0, time0 = ctx.steps_done(), sim.time
             interrupted = no_room = None
             try:
                 if stop.signum is not None:
@@ -250,14 +250,14 @@ def run_scene(scene_name: str | None = None, preset: str | None = None, override
             ctx.check_mass_balance()
             sim = ctx.sim
             renders = hook.finish() if hook is not None else None
-        prog.update(sim.time, sim.step_count, force=progress, left_time=ctx.left_time)
+        prog.update(sim.time, ctx.steps_done(), force=progress, left_time=ctx.left_time)
         wall = _time.perf_counter() - t0
-        steps = sim.step_count - steps0
+        steps = ctx.steps_done() - steps0
         obs = scene.observables(sim, values, {k: np.asarray(v) for k, v in ctx.history.items()}) \
             if scene.observables else {}
         obs.update(extra_obs)
         m = ctx.mass_series()
-        result = dict(scene=scene.name, preset=preset, n_particles=model.particles.n, steps=sim.step_count,
+        result = dict(scene=scene.name, preset=preset, n_particles=model.particles.n, steps=ctx.steps_done(),
                       sim_time=sim.time, wall_time=wall,
                       particle_steps_per_s=live_particle_steps(ctx.left_time, time0, sim.time, steps) / wall
                       if wall > 0 else 0.0,
