@@ -88,7 +88,8 @@ PARAMS = (
     Param("fill_mass", 0.479, "kg", "mass of beads (Table 5.3: Sim.DosG11 479 g)", float, 0.0, 100.0, True),
     Param("density", 2500.0, "kg/m^3", "glass density (§4.3)", float, 100.0, 20000.0),
     Param("size_scale", 1.0, "-", "factor on the radii of Table 5.1", float, 0.1, 10.0),
-    Param("fill_packing", 0.3, "-", "solid fraction of the loose random fill (chosen)", float, 0.01, 0.55),
+    Param("fill_packing", 0.3, "-", "solid fraction of the loose random fill (chosen; 0.34 in DosG12-14, whose "
+          "548 g do not fit the 23 mm canister below 0.31)", float, 0.01, 0.55),
     Param("settle_time", 1.28, "s", "settling with the exit closed before the first dose", float, 0.0, 100.0),
     Param("n_layers", 6, "-", "tags of equal mass by initial height (Fig 5.9's colours)", int, 1, 100),
     *contact_params(0.95, 2e-5, 0.95, 0.95, steps=10, why_tc=" (§4.5.2, glass)", why_e=" (§4.5.2, glass)"),
@@ -107,11 +108,13 @@ PRESETS = {
     "quick": dict(fill_mass=0.006, contact_time=5e-4, settle_time=0.16, dose_time=0.56, rest_time=0.24,
                   max_doses=2, stop_fraction=0.0),
     "DosG11": dict(screw=1, fill_mass=0.479),
-    "DosG12": dict(screw=2, fill_mass=0.548),
-    "DosG13": dict(screw=4, fill_mass=0.547),
-    "DosG14": dict(screw=3, fill_mass=0.548),
+    # 548 g at the loose packing of 0.3 would need 731 cm^3 above the throat of the 23 mm canister, which
+    # holds 708 cm^3: these fills are generated at 0.34 (falling, they settle near 0.6 like DosG11's)
+    "DosG12": dict(screw=2, fill_mass=0.548, fill_packing=0.34),
+    "DosG13": dict(screw=4, fill_mass=0.547, fill_packing=0.34),
+    "DosG14": dict(screw=3, fill_mass=0.548, fill_packing=0.34),   # screw 3, simulated here (the thesis: experiments only)
     # §5.6's "true canister geometry": DosG11 in the real 48 mm depth, side walls converging at 10 degrees
-    "DosG11_48mm": dict(screw=1, fill_mass=0.479, depth=0.048),   # screw 3, simulated here (the thesis: experiments only)
+    "DosG11_48mm": dict(screw=1, fill_mass=0.479, depth=0.048),
 }
 
 

@@ -208,3 +208,16 @@ def test_the_rate_counts_a_poured_bead_only_until_it_left(quick):
     gone = np.isfinite(left)
     steps_in = np.where(gone, np.round(left / dt), r["steps"])       # each bead's own count of steps
     assert r["particle_steps_per_s"] * r["wall_time"] == pytest.approx(steps_in.sum(), rel=1e-3)
+
+
+def test_every_preset_passes_the_scene_checks():
+    """Every preset of the canister runs as given: its fill fits the canister (at 0.3 the 548 g of DosG12
+    and DosG14 needed 731 cm^3 above the 23 mm canister's throat, which holds 708, and were refused), and
+    the checks of `run` pass, before any bead is generated."""
+    from taichi_dem.scenes import canister as C
+
+    for name in C.PRESETS:
+        v = C.SCENE.resolve(name, {})
+        C.check(v)
+        vol = v["fill_mass"] / v["density"] / v["fill_packing"]
+        assert C._fill_top(v, C.geometry(v), vol) < v["height"]
