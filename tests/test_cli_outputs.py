@@ -83,3 +83,16 @@ def test_render_out_policy_is_runs(ti_f32, tmp_path):
     assert digest(png) == before
     assert cli_render([run, "--out", png, "--width", "32", "--height", "18", "--overwrite"]) == 0
     assert digest(png) != before
+
+
+def test_an_existing_output_is_refused_before_the_model_is_built(tmp_path, monkeypatch):
+    """A run to an existing file without --overwrite stops before the scene is built (the canister's
+    48 000-bead fill took 111 s before the refusal came)."""
+    from taichi_dem.app import preflight
+
+    out = tmp_path / "x.h5"
+    out.write_bytes(b"mine")
+    monkeypatch.setattr(preflight, "build_model", lambda *a, **k: pytest.fail("the model was built first"))
+    with pytest.raises(OutputExistsError, match="exists; pass --overwrite"):
+        run_scene("bed", "quick", out=str(out), progress=False)
+    assert out.read_bytes() == b"mine"

@@ -144,6 +144,8 @@ def run_scene(scene_name: str | None = None, preset: str | None = None, override
         scene = scenes.get(scene_name)
         values = scene.resolve(preset, overrides)
     if out and resume is None:
+        if os.path.exists(out) and not overwrite:         # before the model: a canister's fill takes minutes
+            raise OutputExistsError(f"{out} exists; pass --overwrite to replace it")
         preflight.check_output(out, overwrite=overwrite)
     rng = np.random.default_rng(seed)
     model, footprint = preflight.build_model(scene, values, rng, precision, arch)
@@ -173,9 +175,7 @@ def run_scene(scene_name: str | None = None, preset: str | None = None, override
 
         render_dir = default_render_dir(os.path.splitext(os.path.basename(out))[0] if out else scene.name)
         if resume is None:
-            if out and os.path.exists(out) and not overwrite:   # refused below as well: before any removal
-                raise OutputExistsError(f"{out} exists; pass --overwrite to replace it")
-            prepare_render_dir(render_dir, overwrite)
+            prepare_render_dir(render_dir, overwrite)      # after the run file's refusal above
     runtime.init(arch=arch, precision=precision, threads=threads)
     writer = None
     if resume is None and out:
