@@ -8,9 +8,11 @@ Builds the preset, lets the fill fall for ``--settle`` simulated seconds with ev
 (mesh walls, the coil turning, planes, sink), without the coil, and without the mesh walls (planes
 and sink only; the throat's beads then fall out of it). Prints the median particle-steps/s of each,
 and the coil's and the meshes' share of a step (stepping only, after each variant's compile).
-Without the mesh walls a settled bed falls, and its lists rebuild more often than with them: with
-``--weightless`` the three variants run without gravity, so that the bed keeps its place and its
-contacts in all three (the restored state, timed first, keeps its gravity).
+Without the mesh walls a settled bed falls, and its lists rebuild more often than with them.
+``--weightless`` runs the three variants without gravity (the restored state, timed first, keeps
+it), but the beads pressed against the walls still move once the walls are gone: on the settled 479 g
+canister the step without them was slower still (docs/performance.md). ``--mesh-query`` times the
+walls' contact search alone instead.
 
 ``--from RUN.h5`` takes the state of a canister run file's latest checkpoint instead of a fall: the
 run's own Simulation, springs and lists restored (the model is rebuilt from the file's parameters and
@@ -48,8 +50,8 @@ def main(argv=None) -> int:
     ap.add_argument("--no-variants", action="store_true",
                     help="with --from: time the restored state only (no rebuilt variants)")
     ap.add_argument("--weightless", action="store_true",
-                    help="the three variants without gravity: a settled bed then stays where it is without "
-                         "the mesh walls, whose share of a step is only measurable so")
+                    help="the three variants without gravity (the bed still moves where the mesh walls "
+                         "held it: see the module doc)")
     ap.add_argument("--mesh-query", action="store_true",
                     help="with --from: also time the mesh walls' contact search alone (MeshWall.query over "
                          "every bead in the restored state, best of 7)")

@@ -109,7 +109,7 @@ PRESETS = {
                   max_doses=2, stop_fraction=0.0),
     "DosG11": dict(screw=1, fill_mass=0.479),
     # 548 g at the loose packing of 0.3 would need 731 cm^3 above the throat of the 23 mm canister, which
-    # holds 708 cm^3: these fills are generated at 0.34 (falling, they settle near 0.6 like DosG11's)
+    # holds 708 cm^3: these fills are generated at 0.34
     "DosG12": dict(screw=2, fill_mass=0.548, fill_packing=0.34),
     "DosG13": dict(screw=4, fill_mass=0.547, fill_packing=0.34),
     "DosG14": dict(screw=3, fill_mass=0.548, fill_packing=0.34),   # screw 3, simulated here (the thesis: experiments only)
