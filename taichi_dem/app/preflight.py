@@ -17,7 +17,7 @@ import sys
 from ..engine import footprint
 from ..engine.params import ParameterError
 from ..io.faults import BusyRunFile, check_not_busy, check_writable_dir
-from ..io.runfile import RESERVE, frame_bytes
+from ..io.runfile import RESERVE, OutputExistsError, frame_bytes
 
 
 def _refuse(scene_name: str, est: dict, arch: str):
@@ -89,7 +89,10 @@ def warn_disk(out: str, model, est: dict, precision: str, duration: float, frame
 
 def check_output(out: str, resume: bool = False, overwrite: bool = False) -> None:
     """ParameterError in one line when the run cannot write ``out``: its folder takes no new file, or
-    the file (resumed, or replaced with --overwrite) is open for writing in another process."""
+    the file (resumed, or replaced with --overwrite) is open for writing in another process;
+    :class:`OutputExistsError` when a new run's ``out`` exists and ``overwrite`` is not given."""
+    if os.path.exists(out) and not (resume or overwrite):
+        raise OutputExistsError(f"{out} exists; pass --overwrite to replace it")
     try:
         if os.path.exists(out) and (resume or overwrite):
             check_not_busy(out, "--resume" if resume else "--out")

@@ -22,7 +22,7 @@ import numpy as np
 
 from ..engine import Simulation, runtime
 from ..engine.params import ParameterError
-from ..io import OutputExistsError, RunWriter, get_json, latest_checkpoint, open_run, restore_checkpoint
+from ..io import RunWriter, get_json, latest_checkpoint, open_run, restore_checkpoint
 from ..io.runfile import read_series
 from ..io.faults import NoRoom
 from ..io.walls import wall_geometry
@@ -144,9 +144,7 @@ def run_scene(scene_name: str | None = None, preset: str | None = None, override
         scene = scenes.get(scene_name)
         values = scene.resolve(preset, overrides)
     if out and resume is None:
-        if os.path.exists(out) and not overwrite:         # before the model: a canister's fill takes minutes
-            raise OutputExistsError(f"{out} exists; pass --overwrite to replace it")
-        preflight.check_output(out, overwrite=overwrite)
+        preflight.check_output(out, overwrite=overwrite)   # before the model: a canister's fill takes minutes
     rng = np.random.default_rng(seed)
     model, footprint = preflight.build_model(scene, values, rng, precision, arch)
     if duration is None:
