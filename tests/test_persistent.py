@@ -66,6 +66,8 @@ def _assert_same(a, b):
 @pytest.mark.parametrize("case", [
     # 576 spheres on two workers, f32: pouring, then the floor shaken from 50 ms
     ("bed", "quick", {"n_x": 6, "n_z": 16, "box": 0.05, "settle_time": 0.05, "shake_time": 0.03}, "f32", 2, 8000),
+    # the same on one worker: the pair pass adds body 2's share to its sums directly, no gather
+    ("bed", "quick", {"n_x": 6, "n_z": 16, "box": 0.05, "settle_time": 0.05, "shake_time": 0.03}, "f32", 1, 8000),
     # 512 rods, periodic along x (positions wrapped inside the launch), two workers, f64; friction 0.25 and
     # restitution 0.9 (not the scene's 0.95 and 0.95), rods and walls: rods touch with loaded springs at
     # some of the launch ends, where those are compared
@@ -78,7 +80,8 @@ def _assert_same(a, b):
 def test_persistent_kernel_equals_the_launch_path_bit_for_bit(case):
     scene, preset, over, precision, threads, steps = case
     a, b, loaded = _pair(scene, preset, over, precision, threads, steps)
-    assert b.workers == (2 if b.n >= 512 else 1)
+    assert b.workers == (min(threads, 2) if b.n >= 512 else 1)
+    assert b.direct_sums == (b.workers == 1)
     assert a.rebuilds >= 4                        # the lists were rebuilt inside the launches
     assert loaded >= 1                            # loaded springs were carried and compared
     v = b.read()["velocity"]

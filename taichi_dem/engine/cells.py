@@ -26,7 +26,8 @@ class NeighbourStore:
     application point (when every particle gathers all its pairs), then the evaluated flag.
     """
 
-    SCRATCH = ("result", "own_force", "own_torque")   # written by each step's pair pass before use
+    # written by each step's pair pass before use; low_* are zero after every whole step (cleared on restore)
+    SCRATCH = ("result", "own_force", "own_torque", "low_force", "low_torque")
 
     def __init__(self, n: int, capacity: int, real):
         self.n = n
@@ -43,11 +44,20 @@ class NeighbourStore:
         self.result = ti.Vector.field(8, real, shape=(n, capacity))
         self.own_force = ti.Vector.field(3, real, shape=n)           # N, sum over i's owned pairs, on i
         self.own_torque = ti.Vector.field(3, real, shape=n)          # N m, about i's centre
+        # N, N m: with one worker the pair pass adds each pair's force and torque on body 2 here (its sum
+        # over lower owners); the motion pass reads and zeroes them, so they are zero between steps
+        self.low_force = ti.Vector.field(3, real, shape=n)
+        self.low_torque = ti.Vector.field(3, real, shape=n)
         self.max_count = ti.field(ti.i32, shape=())                  # largest true count of the last build
         self.missing = ti.field(ti.i32, shape=())                    # asymmetric entries (must be 0)
         self.xi.fill(0)
         self.count.fill(0)
         self.own_start.fill(0)
+
+    def clear_sums(self):
+        """Zero the lower owners' sums (zero between steps; a restored state may not have them so)."""
+        self.low_force.fill(0)
+        self.low_torque.fill(0)
 
     def copy_lists_from(self, other: "NeighbourStore"):
         """Counts, lists, reverse slots and springs of a smaller store (both copies)."""

@@ -92,8 +92,11 @@ class MotionPassMixin:
         return F, T
 
     @ti.func
-    def advance_particle(self, i, nb: ti.template(), c, b, dt, off, wall_vel, ksteps: ti.template(), t):
-        """Forces on particle i from buffer b, integrated into buffer 1 - b; t: the step's start time (s, f64)."""
+    def advance_particle(self, i, nb: ti.template(), c, b, dt, off, wall_vel, ksteps: ti.template(), t,
+                         direct: ti.template()):
+        """Forces on particle i from buffer b, integrated into buffer 1 - b; t: the step's start time (s, f64).
+        ``direct``: the pair pass summed the pairs owned by i's lower neighbours into ``nb.low_force``
+        and ``nb.low_torque`` (:meth:`pair_pass`), read and cleared here, instead of the gather."""
         g = ti.Vector(self.gravity)
         if True:
             if self.state.alive[i]:
@@ -108,10 +111,20 @@ class MotionPassMixin:
                 h = nb.own_start[c, i]
                 kmax = nb.count[c, i]
                 if ti.static(self.own_sums):
-                    # the pairs i owns were summed by the pair pass; gather those owned by lower neighbours
+                    # the pairs i owns were summed by the pair pass; then those owned by lower neighbours,
+                    # summed from zero in increasing owner order (gathered here, or by the pair pass when
+                    # ``direct``: the same sum to the bit), are added
                     F += nb.own_force[i]
                     T += nb.own_torque[i]
                     kmax = h
+                low_f = ti.Vector([0.0, 0.0, 0.0])
+                low_t = ti.Vector([0.0, 0.0, 0.0])
+                if ti.static(direct):
+                    low_f = nb.low_force[i]
+                    low_t = nb.low_torque[i]
+                    nb.low_force[i] = ti.Vector([0.0, 0.0, 0.0])
+                    nb.low_torque[i] = ti.Vector([0.0, 0.0, 0.0])
+                    kmax = 0
                 for k in range(kmax):
                     owner = i
                     slot = k
@@ -123,11 +136,14 @@ class MotionPassMixin:
                     if nb.result[owner, slot][6] > -1.0:   # -1: not evaluated (far apart)
                         res = nb.result[owner, slot]
                         f = sign * ti.Vector([res[0], res[1], res[2]])
-                        F += f
                         if ti.static(self.own_sums):       # only lower owners here: body 2's torque
-                            T += ti.Vector([res[3], res[4], res[5]])
+                            low_f += f
+                            low_t += ti.Vector([res[3], res[4], res[5]])
                         else:                              # the common application point
+                            F += f
                             T += self.min_image(ti.Vector([res[3], res[4], res[5]]) - x).cross(f)
+                F += low_f
+                T += low_t
                 F, T = self.add_wall_forces(i, b, x, v, w, r, m, sp, off, wall_vel, t, dt, F, T)
                 # --- integrate: semi-implicit Euler (leapfrog) on v_half and L_half; the velocities the
                 # contacts see are estimated at the new time, v(t+dt) ~ v_half + dt/2 a, which makes

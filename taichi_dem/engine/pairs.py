@@ -48,12 +48,14 @@ class PairContactsMixin:
         return kf, cf, mu
 
     @ti.func
-    def pair_contact(self, i, j, b, c, k, nb: ti.template(), dt, x1, a1, v1, w1, vh1, wh1, r1, m1):
+    def pair_contact(self, i, j, b, c, k, nb: ti.template(), dt, x1, a1, v1, w1, vh1, wh1, r1, m1,
+                     direct: ti.template()):
         """Contact of the pair owned by i (body 1) with j > i (body 2), list slot k: stores the force on
         body 2 (and its torque, or the common application point) and the overlap; returns force and
         torque on body 1 (i). Body 1's centre, half shaft, velocity, spin, the velocity and spin of its
         last step (:meth:`step_velocities`), radius and mass come from the caller, read once for all of
-        i's pairs."""
+        i's pairs. ``direct`` (one worker, particles in increasing order: :meth:`pair_pass`): body 2's
+        force and torque are added to its sums ``nb.low_force``, ``nb.low_torque`` instead."""
         r2 = self.state.radius[j]
         reach = 1.05 * (r1 + r2)
         x2 = x1 + self.min_image(self.state.pos[b, j] - x1)
@@ -111,7 +113,11 @@ class PairContactsMixin:
             if ti.static(self.rolling_mu > 0.0):
                 mr = rolling_torque(w1 - self.state.omega[b, j], un, kn * ti.max(ov, 0.0), self.rolling_mu,
                                     r1 * r2 / (r1 + r2))
-            if ti.static(self.own_sums):   # the gather needs body 2's force and torque only
+            if ti.static(direct):          # j's sum over lower owners, in increasing owner order
+                tj = (cp - x2).cross(fc) - mr
+                nb.low_force[j] = nb.low_force[j] + fc
+                nb.low_torque[j] = nb.low_torque[j] + tj
+            elif ti.static(self.own_sums):   # the gather needs body 2's force and torque only
                 tj = (cp - x2).cross(fc) - mr
                 nb.result[i, k] = ti.Vector([fc[0], fc[1], fc[2], tj[0], tj[1], tj[2], ov, 0.0])
             else:
@@ -119,7 +125,8 @@ class PairContactsMixin:
             f1 = -fc
             t1 = (cp - x1).cross(f1) + mr
         else:
-            nb.result[i, k][6] = -1.0
+            if ti.static(not direct):
+                nb.result[i, k][6] = -1.0
             if d2 < leave:
                 # leaving: a pair that touched cannot get this far apart in one step (for a pair culled
                 # by its bounding spheres, d2 and leave are the centres' distance and its bound)
@@ -127,9 +134,12 @@ class PairContactsMixin:
         return f1, t1
 
     @ti.func
-    def pair_pass(self, i, nb: ti.template(), c, b, dt):
-        """The pairs particle i owns (j > i), from buffer b: results into ``nb.result``; for spheres
-        also i's own share of force and torque."""
+    def pair_pass(self, i, nb: ti.template(), c, b, dt, direct: ti.template()):
+        """The pairs particle i owns (j > i), from buffer b: results into ``nb.result``, and i's own
+        share of force and torque. ``direct``: no result slots; each pair's force and torque on body 2
+        are added to j's ``nb.low_force`` and ``nb.low_torque`` (plain adds: only for one worker taking
+        the particles in increasing order, so that j's sum runs over its lower owners in the order the
+        gather of :meth:`advance_particle` sums their slots: the same value to the bit)."""
         fo = ti.Vector([0.0, 0.0, 0.0])
         to = ti.Vector([0.0, 0.0, 0.0])
         if self.state.alive[i]:
@@ -145,16 +155,18 @@ class PairContactsMixin:
             for k in range(nb.own_start[c, i], nb.count[c, i]):
                 j = nb.idx[c, i, k]
                 if self.state.alive[j]:
-                    f1, t1 = self.pair_contact(i, j, b, c, k, nb, dt, x1, a1, v1, w1, vh1, wh1, r1, m1)
+                    f1, t1 = self.pair_contact(i, j, b, c, k, nb, dt, x1, a1, v1, w1, vh1, wh1, r1, m1,
+                                               direct)
                     fo += f1
                     to += t1
-                else:
+                elif ti.static(not direct):
                     nb.result[i, k][6] = -1.0
         else:
             # taken out (a sink, or the API) since the last rebuild: its pairs are still listed, and a
             # neighbour gathering from them must not find the force of the step before
             for k in range(nb.own_start[c, i], nb.count[c, i]):
-                nb.result[i, k][6] = -1.0
+                if ti.static(not direct):
+                    nb.result[i, k][6] = -1.0
                 nb.xi[c, i, k] = ti.Vector([0.0, 0.0, 0.0])
         if ti.static(self.own_sums):
             nb.own_force[i] = fo

@@ -181,13 +181,14 @@ class PersistentStepMixin:
                         blk = self.grab(w, nbar)
                         while blk < nblk:
                             for i in range(blk * BLOCK, ti.min(self.n, blk * BLOCK + BLOCK)):
-                                self.pair_pass(i, nb, cc, bb, dt)
+                                self.pair_pass(i, nb, cc, bb, dt, ti.static(self.direct_sums))
                             blk = self.grab(w, nbar)
                         nbar = self.barrier(w, nbar)
                         blk = self.grab(w, nbar)
                         while blk < nblk:
                             for i in range(blk * BLOCK, ti.min(self.n, blk * BLOCK + BLOCK)):
-                                self.advance_particle(i, nb, cc, bb, dt, off, wall_vel, 1, ts)
+                                self.advance_particle(i, nb, cc, bb, dt, off, wall_vel, 1, ts,
+                                                      ti.static(self.direct_sums))
                             blk = self.grab(w, nbar)
                         nbar = self.barrier(w, nbar)
                         s += 1

@@ -21,7 +21,7 @@ class PhaseTimingMixin:
         """The pair pass alone: every owned pair's contact force into the list's result rows."""
         ti.loop_config(serialize=ti.static(self.serial))
         for i in range(self.n):
-            self.pair_pass(i, nb, c, b, dt)
+            self.pair_pass(i, nb, c, b, dt, False)
 
     @ti.kernel
     def _motion_phase(self, nb: ti.template(), c: ti.i32, b: ti.i32, dt: float, step0: ti.i64, dt64: ti.f64,
@@ -31,7 +31,7 @@ class PhaseTimingMixin:
         off, wall_vel = self.container_phase(t)
         ti.loop_config(serialize=ti.static(self.serial))
         for i in range(self.n):
-            self.advance_particle(i, nb, c, b, dt, off, wall_vel, 1, t)
+            self.advance_particle(i, nb, c, b, dt, off, wall_vel, 1, t, False)
 
     def step_phases(self, n: int) -> None:
         """Advance ``n`` steps phase by phase (launch path only): the pair pass, the motion pass, and a

@@ -23,7 +23,7 @@ class ReadoutMixin:
     def _readout(self, nb: ti.template(), c: ti.i32, b: ti.i32, dt: float, t: ti.f64):
         off, wall_vel = self.container_phase(t)
         for i in range(self.n):
-            self.pair_pass(i, nb, c, b, dt)
+            self.pair_pass(i, nb, c, b, dt, False)
         for i in range(self.n):
             zero = ti.Vector([0.0, 0.0, 0.0])
             F = zero

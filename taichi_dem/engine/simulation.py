@@ -60,7 +60,7 @@ class Simulation(PairContactsMixin, MotionPassMixin, NeighbourListsMixin, Persis
     SCRATCH = ("halt", "probe_fail", "run_info", "stalled", "steps_run", "sync", "work", *ReadoutMixin.READOUT_FIELDS)
     # how this process runs the steps (backend, threads), not the state: a checkpoint written on one
     # backend resumes on another with the choices of the one it resumes on
-    HOW_IT_RUNS = ("launch_batch", "max_steps_per_launch", "n_segments", "persistent", "serial",
+    HOW_IT_RUNS = ("direct_sums", "launch_batch", "max_steps_per_launch", "n_segments", "persistent", "serial",
                    "steps_per_launch", "workers")
 
     def __init__(self, model: Model, steps_per_launch: int | None = None, force_rod_code: bool = False,
@@ -135,6 +135,9 @@ class Simulation(PairContactsMixin, MotionPassMixin, NeighbourListsMixin, Persis
         self.barrier_spins = barrier_spins()
         self.run_info = ti.field(ti.i32, shape=4)
         self.n_segments = (self.workers + 1) // 2   # persistent kernel: blocks shared by worker pairs
+        # persistent kernel, one worker: the pair pass adds body 2's force to its sum directly (no result
+        # slots, no gather: engine/pairs.py); with more workers two owners of one j would race
+        self.direct_sums = self.workers == 1 and self.own_sums
         self.work = ti.field(ti.i64, shape=(2, self.n_segments))   # its block counters, per phase parity
         self.time_origin = 0.0
         self.clamp_normal = bool(model.contact.clamp_normal)
@@ -243,11 +246,11 @@ class Simulation(PairContactsMixin, MotionPassMixin, NeighbourListsMixin, Persis
             ti.loop_config(serialize=ti.static(self.serial))
             for i in range(self.n):
                 if self.halt[None] == 0:
-                    self.pair_pass(i, nb, c, bb, dt)
+                    self.pair_pass(i, nb, c, bb, dt, False)
             ti.loop_config(serialize=ti.static(self.serial))
             for i in range(self.n):
                 if self.halt[None] == 0:
-                    self.advance_particle(i, nb, c, bb, dt, off, wall_vel, ksteps, t)
+                    self.advance_particle(i, nb, c, bb, dt, off, wall_vel, ksteps, t, False)
         if self.halt[None] == 0:
             self.steps_run[None] += ksteps
 
