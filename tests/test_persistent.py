@@ -63,10 +63,26 @@ def _assert_same(a, b):
     return any(np.any(a._xi[i, a._lo[i]:a._hi[i]] != 0) for i in range(a.n))   # springs loaded
 
 
+def _assert_plan(sim):
+    """The pair pass's plan (persistent.py plan_direct_sums) against the lists, by brute force: one run per
+    worker, in order, covering every particle once; ``sums_here`` exactly where all of a particle's lower
+    neighbours (its pairs' owners) lie in its own run. With two workers the particles just past the cut
+    have owners in both runs and take the gather."""
+    c = sim.nb_cur
+    idx, lo = sim.nb.idx.to_numpy()[c], sim.nb.own_start.to_numpy()[c]
+    runs = sim.pair_range.to_numpy()
+    assert sim.direct_sums and runs[0] == 0 and runs[-1] == sim.n and np.all(np.diff(runs) >= 0)
+    assert len(runs) == sim.workers + 1
+    start = runs[np.searchsorted(runs, np.arange(sim.n), side="right") - 1]
+    want = np.array([lo[i] == 0 or idx[i, :lo[i]].min() >= start[i] for i in range(sim.n)])
+    assert np.array_equal(sim.sums_here.to_numpy() == 1, want)
+    assert want.all() == (sim.workers == 1)
+
+
 @pytest.mark.parametrize("case", [
     # 576 spheres on two workers, f32: pouring, then the floor shaken from 50 ms
     ("bed", "quick", {"n_x": 6, "n_z": 16, "box": 0.05, "settle_time": 0.05, "shake_time": 0.03}, "f32", 2, 8000),
-    # the same on one worker: the pair pass adds body 2's share to its sums directly, no gather
+    # the same on one worker: the pair pass adds every body 2's share to its sums directly, no gather
     ("bed", "quick", {"n_x": 6, "n_z": 16, "box": 0.05, "settle_time": 0.05, "shake_time": 0.03}, "f32", 1, 8000),
     # 512 rods, periodic along x (positions wrapped inside the launch), two workers, f64; friction 0.25 and
     # restitution 0.9 (not the scene's 0.95 and 0.95), rods and walls: rods touch with loaded springs at
@@ -81,7 +97,7 @@ def test_persistent_kernel_equals_the_launch_path_bit_for_bit(case):
     scene, preset, over, precision, threads, steps = case
     a, b, loaded = _pair(scene, preset, over, precision, threads, steps)
     assert b.workers == (min(threads, 2) if b.n >= 512 else 1)
-    assert b.direct_sums == (b.workers == 1)
+    _assert_plan(b)
     assert a.rebuilds >= 4                        # the lists were rebuilt inside the launches
     assert loaded >= 1                            # loaded springs were carried and compared
     v = b.read()["velocity"]

@@ -23,7 +23,9 @@ class NeighbourStore:
     ``xi[c, i, k]``. For k < own_start, j < i owns the pair, at slot ``rev[c, i, k]`` of j's list.
     The pair results of a step live in ``result[i, k]`` at the owner's slot: force on body 2, then
     either body 2's torque (when the owner's own share is summed in the pair pass) or the common
-    application point (when every particle gathers all its pairs), then the evaluated flag.
+    application point (when every particle gathers all its pairs), then the evaluated flag. On the
+    CPU's persistent path a pair whose body 2 has all its owners in one worker's run skips the slot:
+    its force and torque on body 2 go into ``low_force`` and ``low_torque`` (persistent.py).
     """
 
     # written by each step's pair pass before use; low_* are zero after every whole step (cleared on restore)

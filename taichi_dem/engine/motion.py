@@ -120,11 +120,12 @@ class MotionPassMixin:
                 low_f = ti.Vector([0.0, 0.0, 0.0])
                 low_t = ti.Vector([0.0, 0.0, 0.0])
                 if ti.static(direct):
-                    low_f = nb.low_force[i]
-                    low_t = nb.low_torque[i]
-                    nb.low_force[i] = ti.Vector([0.0, 0.0, 0.0])
-                    nb.low_torque[i] = ti.Vector([0.0, 0.0, 0.0])
-                    kmax = 0
+                    if self.sums_here[i]:
+                        low_f = nb.low_force[i]
+                        low_t = nb.low_torque[i]
+                        nb.low_force[i] = ti.Vector([0.0, 0.0, 0.0])
+                        nb.low_torque[i] = ti.Vector([0.0, 0.0, 0.0])
+                        kmax = 0
                 for k in range(kmax):
                     owner = i
                     slot = k

@@ -4,7 +4,8 @@ A mixin: the Simulation owns the fields (``state``, the contact tables ``kfac``,
 neighbour store ``nb``) and the switches (``has_rods``, ``is_uniform_law``, ``own_sums``,
 ``clamp_normal``). Per pair: centres and closest shaft points (§1.1, :mod:`.geometry`), the contact
 law of the pair's species, the force (eq 1.3-1.7, :mod:`.contact`) with its tangential spring in the
-pair's list slot, and the force on body 2 stored for the motion pass to gather.
+pair's list slot, and the force on body 2 stored for the motion pass to gather (or, with ``direct``,
+added to body 2's sum where the worker computing the pair computes all of body 2's pairs).
 """
 import taichi as ti
 
@@ -113,19 +114,19 @@ class PairContactsMixin:
             if ti.static(self.rolling_mu > 0.0):
                 mr = rolling_torque(w1 - self.state.omega[b, j], un, kn * ti.max(ov, 0.0), self.rolling_mu,
                                     r1 * r2 / (r1 + r2))
-            if ti.static(direct):          # j's sum over lower owners, in increasing owner order
+            if ti.static(self.own_sums):   # the gather needs body 2's force and torque only
                 tj = (cp - x2).cross(fc) - mr
-                nb.low_force[j] = nb.low_force[j] + fc
-                nb.low_torque[j] = nb.low_torque[j] + tj
-            elif ti.static(self.own_sums):   # the gather needs body 2's force and torque only
-                tj = (cp - x2).cross(fc) - mr
-                nb.result[i, k] = ti.Vector([fc[0], fc[1], fc[2], tj[0], tj[1], tj[2], ov, 0.0])
+                if ti.static(direct) and self.sums_here[j]:  # j's sum over its lower owners, in their order
+                    nb.low_force[j] = nb.low_force[j] + fc
+                    nb.low_torque[j] = nb.low_torque[j] + tj
+                else:
+                    nb.result[i, k] = ti.Vector([fc[0], fc[1], fc[2], tj[0], tj[1], tj[2], ov, 0.0])
             else:
                 nb.result[i, k] = ti.Vector([fc[0], fc[1], fc[2], cp[0], cp[1], cp[2], ov, 0.0])
             f1 = -fc
             t1 = (cp - x1).cross(f1) + mr
         else:
-            if ti.static(not direct):
+            if not (ti.static(direct) and self.sums_here[j]):
                 nb.result[i, k][6] = -1.0
             if d2 < leave:
                 # leaving: a pair that touched cannot get this far apart in one step (for a pair culled
@@ -159,14 +160,13 @@ class PairContactsMixin:
                                                direct)
                     fo += f1
                     to += t1
-                elif ti.static(not direct):
+                elif not (ti.static(direct) and self.sums_here[j]):
                     nb.result[i, k][6] = -1.0
         else:
             # taken out (a sink, or the API) since the last rebuild: its pairs are still listed, and a
             # neighbour gathering from them must not find the force of the step before
             for k in range(nb.own_start[c, i], nb.count[c, i]):
-                if ti.static(not direct):
-                    nb.result[i, k][6] = -1.0
+                nb.result[i, k][6] = -1.0
                 nb.xi[c, i, k] = ti.Vector([0.0, 0.0, 0.0])
         if ti.static(self.own_sums):
             nb.own_force[i] = fo

@@ -12,6 +12,14 @@ by worker 0, scatter, lists, reverse slots) are separated by a barrier on an ato
 returns to the host only when the lists outgrow their capacity (the host grows the store), a value
 is non-finite, or the steps are done.
 
+The pair pass is cut differently: each worker takes one run of particles, in increasing order, cut
+at every launch and rebuild so that the runs hold about the same number of pairs
+(:meth:`plan_direct_sums`). A pair whose body 2 has all its owners in that run adds its force on
+body 2 to body 2's sum (``low_force``) instead of a result slot; the motion pass reads that sum
+rather than gathering the slots. The sum runs over the owners in increasing order from zero, as the
+gather does, so the bits do not change; one worker computes every pair this way (no slot is
+written, none gathered), two on the bed leave only the particles just past the cut to the gather.
+
 The physics is the same code as the launch path (``pair_pass``, ``advance_particle``,
 ``build_list_of``, ...), so both paths give the same trajectory bit for bit when they rebuild at the
 same steps (tested). A probe at set-up checks that the pool really runs the workers at the same
@@ -166,6 +174,8 @@ class PersistentStepMixin:
                 rebuilt = 0
                 nbar = 0
                 need = rebuild_first
+                if ti.static(self.direct_sums):
+                    nbar = self.plan_direct_sums(w, nb, cc, nbar)
                 while stop == 0 and (s < max_steps or need):
                     if need:
                         # after a step: every worker has read the flag before worker 0 clears it
@@ -174,15 +184,23 @@ class PersistentStepMixin:
                         if stop == 0:
                             cc = 1 - cc
                             rebuilt += 1
+                            if ti.static(self.direct_sums):
+                                nbar = self.plan_direct_sums(w, nb, cc, nbar)
                         need = 0
                     else:
                         ts = self.time_at(step0 + s, dt64, t0)
                         off, wall_vel = self.container_phase(ts)
-                        blk = self.grab(w, nbar)
-                        while blk < nblk:
-                            for i in range(blk * BLOCK, ti.min(self.n, blk * BLOCK + BLOCK)):
-                                self.pair_pass(i, nb, cc, bb, dt, ti.static(self.direct_sums))
+                        if ti.static(self.direct_sums):
+                            # a launch marked stalled starts no phase (as :meth:`grab` hands out no block)
+                            if ti.atomic_or(self.stalled[None], 0) == 0:
+                                for i in range(self.pair_range[w], self.pair_range[w + 1]):
+                                    self.pair_pass(i, nb, cc, bb, dt, True)
+                        else:
                             blk = self.grab(w, nbar)
+                            while blk < nblk:
+                                for i in range(blk * BLOCK, ti.min(self.n, blk * BLOCK + BLOCK)):
+                                    self.pair_pass(i, nb, cc, bb, dt, False)
+                                blk = self.grab(w, nbar)
                         nbar = self.barrier(w, nbar)
                         blk = self.grab(w, nbar)
                         while blk < nblk:
@@ -207,6 +225,38 @@ class PersistentStepMixin:
                     self.run_info[2] = stop
                     self.run_info[3] = rebuilt
         return ti.math.ivec4(self.run_info[0], self.run_info[1], self.run_info[2], self.run_info[3])
+
+    @ti.func
+    def plan_direct_sums(self, w, nb: ti.template(), c, nbar):
+        """Worker 0 cuts the particles into one run per worker for the pair pass, of about equal work
+        (owned pairs + 1 each, list copy c), and marks in ``sums_here`` the particles whose lower
+        neighbours all lie in their own run: their owners are taken by one worker in increasing order,
+        so the pair pass sums their share directly (:meth:`pair_pass`, ``direct``) in the order the
+        gather would (the same value to the bit); the others' share goes through the result slots and the
+        gather. Returns nbar after the barrier that publishes the plan."""
+        if w == 0:
+            total = 0
+            for i in range(self.n):
+                total += nb.count[c, i] - nb.own_start[c, i] + 1
+            r = 0
+            start = 0
+            done = 0
+            self.pair_range[0] = 0
+            for i in range(self.n):
+                while r < ti.static(self.workers - 1) and done * ti.static(self.workers) >= (r + 1) * total:
+                    r += 1
+                    start = i
+                    self.pair_range[r] = i
+                lowest = i
+                if nb.own_start[c, i] > 0:
+                    lowest = nb.idx[c, i, 0]
+                self.sums_here[i] = 1 if lowest >= start else 0
+                done += nb.count[c, i] - nb.own_start[c, i] + 1
+            while r < ti.static(self.workers - 1):
+                r += 1
+                self.pair_range[r] = self.n
+            self.pair_range[ti.static(self.workers)] = self.n
+        return self.barrier(w, nbar)
 
     @ti.func
     def rebuild_in_launch(self, w, nb: ti.template(), c, b, nbar):

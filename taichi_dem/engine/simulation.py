@@ -14,7 +14,9 @@ separated by barriers; on a GPU (or with ``TAICHI_DEM_PERSISTENT=0``) each pass 
             the fly; rods: pairs beyond their bounding spheres culled first; spheres: pairs whose
             contact cannot start within the step skipped
     for each particle i (parallel), motion pass (motion.py):
-        F = m g + own share, T = own torque; gather the pairs owned by lower neighbours (+f)
+        F = m g + own share, T = own torque; + the pairs owned by lower neighbours, summed from zero in
+            their order: gathered from their slots, or (CPU, a j whose owners are all in one worker's
+            run of the pair pass) added up by the pair pass itself (persistent.py plan_direct_sums)
         for each wall and shaft end: wall contact (§1.2) with the wall's velocity; spheres: the coils
             and mesh walls at their angle at time t (canister_walls.py)
         v_half += dt F / m;  x += dt v_half;  v = v_half + dt/2 F / m   # leapfrog; v is what contacts see
@@ -57,7 +59,8 @@ class Simulation(PairContactsMixin, MotionPassMixin, NeighbourListsMixin, Persis
     """A :class:`Model` on Taichi fields. Call :func:`taichi_dem.engine.runtime.init` first."""
 
     # fields rewritten before they are read (the step kernels' counters and flags): not in checkpoints
-    SCRATCH = ("halt", "probe_fail", "run_info", "stalled", "steps_run", "sync", "work", *ReadoutMixin.READOUT_FIELDS)
+    SCRATCH = ("halt", "pair_range", "probe_fail", "run_info", "stalled", "steps_run", "sums_here", "sync", "work",
+               *ReadoutMixin.READOUT_FIELDS)
     # how this process runs the steps (backend, threads), not the state: a checkpoint written on one
     # backend resumes on another with the choices of the one it resumes on
     HOW_IT_RUNS = ("direct_sums", "launch_batch", "max_steps_per_launch", "n_segments", "persistent", "serial",
@@ -135,9 +138,13 @@ class Simulation(PairContactsMixin, MotionPassMixin, NeighbourListsMixin, Persis
         self.barrier_spins = barrier_spins()
         self.run_info = ti.field(ti.i32, shape=4)
         self.n_segments = (self.workers + 1) // 2   # persistent kernel: blocks shared by worker pairs
-        # persistent kernel, one worker: the pair pass adds body 2's force to its sum directly (no result
-        # slots, no gather: engine/pairs.py); with more workers two owners of one j would race
-        self.direct_sums = self.workers == 1 and self.own_sums
+        # persistent kernel: each worker's pair pass takes one run of particles in increasing order and
+        # adds body 2's force to its sums directly where all of body 2's owners are in that run (no result
+        # slot, no gather: engine/pairs.py, persistent.py plan_direct_sums); the runs are replanned at
+        # every launch and rebuild
+        self.direct_sums = self.own_sums
+        self.pair_range = ti.field(ti.i32, shape=self.workers + 1)   # worker w's run: [pair_range[w], [w + 1])
+        self.sums_here = ti.field(ti.i32, shape=self.n)    # 1: all of i's lower owners are in i's run
         self.work = ti.field(ti.i64, shape=(2, self.n_segments))   # its block counters, per phase parity
         self.time_origin = 0.0
         self.clamp_normal = bool(model.contact.clamp_normal)
