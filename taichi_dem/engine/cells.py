@@ -46,8 +46,9 @@ class NeighbourStore:
         self.result = ti.Vector.field(8, real, shape=(n, capacity))
         self.own_force = ti.Vector.field(3, real, shape=n)           # N, sum over i's owned pairs, on i
         self.own_torque = ti.Vector.field(3, real, shape=n)          # N m, about i's centre
-        # N, N m: with one worker the pair pass adds each pair's force and torque on body 2 here (its sum
-        # over lower owners); the motion pass reads and zeroes them, so they are zero between steps
+        # N, N m: the persistent path's pair pass adds each pair's force and torque on body 2 here where
+        # all of body 2's owners are in one worker's run (its sum over its lower owners); the motion pass
+        # reads and zeroes them, so they are zero between steps
         self.low_force = ti.Vector.field(3, real, shape=n)
         self.low_torque = ti.Vector.field(3, real, shape=n)
         self.max_count = ti.field(ti.i32, shape=())                  # largest true count of the last build

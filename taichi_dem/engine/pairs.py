@@ -55,8 +55,8 @@ class PairContactsMixin:
         body 2 (and its torque, or the common application point) and the overlap; returns force and
         torque on body 1 (i). Body 1's centre, half shaft, velocity, spin, the velocity and spin of its
         last step (:meth:`step_velocities`), radius and mass come from the caller, read once for all of
-        i's pairs. ``direct`` (one worker, particles in increasing order: :meth:`pair_pass`): body 2's
-        force and torque are added to its sums ``nb.low_force``, ``nb.low_torque`` instead."""
+        i's pairs. ``direct`` (:meth:`pair_pass`): for a body 2 marked in ``sums_here``, its force and
+        torque are added to its sums ``nb.low_force``, ``nb.low_torque`` instead of the slot."""
         r2 = self.state.radius[j]
         reach = 1.05 * (r1 + r2)
         x2 = x1 + self.min_image(self.state.pos[b, j] - x1)
@@ -137,10 +137,11 @@ class PairContactsMixin:
     @ti.func
     def pair_pass(self, i, nb: ti.template(), c, b, dt, direct: ti.template()):
         """The pairs particle i owns (j > i), from buffer b: results into ``nb.result``, and i's own
-        share of force and torque. ``direct``: no result slots; each pair's force and torque on body 2
-        are added to j's ``nb.low_force`` and ``nb.low_torque`` (plain adds: only for one worker taking
-        the particles in increasing order, so that j's sum runs over its lower owners in the order the
-        gather of :meth:`advance_particle` sums their slots: the same value to the bit)."""
+        share of force and torque. ``direct``: for each j marked in ``sums_here`` no result slot; the
+        pair's force and torque on j are added to j's ``nb.low_force`` and ``nb.low_torque``. Plain
+        adds: the persistent kernel's plan (persistent.py :meth:`plan_direct_sums`) marks j only when
+        one worker computes all of j's owners, in increasing order, so that j's sum runs over them in
+        the order the gather of :meth:`advance_particle` sums their slots (the same value to the bit)."""
         fo = ti.Vector([0.0, 0.0, 0.0])
         to = ti.Vector([0.0, 0.0, 0.0])
         if self.state.alive[i]:

@@ -235,12 +235,12 @@ class PersistentStepMixin:
         gather would (the same value to the bit); the others' share goes through the result slots and the
         gather. Returns nbar after the barrier that publishes the plan."""
         if w == 0:
-            total = 0
+            total = ti.i64(0)      # pairs + particles, times the workers: past 2^31 for large beds
             for i in range(self.n):
                 total += nb.count[c, i] - nb.own_start[c, i] + 1
             r = 0
             start = 0
-            done = 0
+            done = ti.i64(0)
             self.pair_range[0] = 0
             for i in range(self.n):
                 while r < ti.static(self.workers - 1) and done * ti.static(self.workers) >= (r + 1) * total:
