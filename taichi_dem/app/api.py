@@ -8,7 +8,6 @@ initialised here, on first use (``arch``, ``precision``, ``threads``), never on 
 """
 from __future__ import annotations
 
-import dataclasses
 import math
 import os
 import shutil
@@ -19,10 +18,10 @@ import numpy as np
 
 from ..engine import Model, Particles, runtime
 from ..engine import Simulation as _EngineSimulation
-from ..engine.model import quat_axis_np, spherocylinder_inertia
 from ..engine.params import ParameterError
 from ..io.run import Run
 from .registry import as_registry
+from .state_edits import engine_with, write_state
 
 # state keys (docs/api.md): per particle, N rows, all particles ever created (removed ones have alive False)
 STATE_KEYS = ("position", "velocity", "angular_velocity", "orientation", "alive", "radius", "half_shaft", "mass",
@@ -200,8 +199,7 @@ class Simulation:
         bad = sorted(set(arrays) - set(WRITABLE))
         if bad:
             raise ParameterError(f"set_state: {', '.join(bad)} cannot be written; writable: {', '.join(WRITABLE)}")
-        st, n = self.engine.state, self.n
-        b, npdt = st.buffer, st._np()
+        n = self.n
         vals = {}
         for k, v in arrays.items():
             a = np.asarray(v, float)
@@ -212,30 +210,7 @@ class Simulation:
                 raise ParameterError(f"set_state: {k} is not all finite")
             vals[k] = a
 
-        def put2(field, value):
-            both = field.to_numpy()
-            both[b] = value
-            field.from_numpy(both.astype(npdt))
-
-        p = self.model.particles
-        if "orientation" in vals:
-            q = vals["orientation"] / np.linalg.norm(vals["orientation"], axis=1, keepdims=True)
-            st.quat.from_numpy(q.astype(npdt))
-            put2(st.shaft, p.half_shaft[:, None] * quat_axis_np(q))
-        if "position" in vals:
-            put2(st.pos, vals["position"])
-        if "velocity" in vals:
-            put2(st.vel, vals["velocity"])
-            st.vhalf.from_numpy(vals["velocity"].astype(npdt))
-        if "angular_velocity" in vals or "orientation" in vals:
-            w = vals.get("angular_velocity")
-            if w is None:
-                w = st.omega.to_numpy()[b].astype(float)
-            ax = quat_axis_np(st.quat.to_numpy().astype(float))
-            ip, ia = spherocylinder_inertia(p.radius, p.half_shaft, p.density)
-            wa = np.sum(ax * w, axis=1, keepdims=True)
-            put2(st.omega, w)
-            st.angmom.from_numpy((ip[:, None] * (w - wa * ax) + ia[:, None] * wa * ax).astype(npdt))
+        write_state(self.engine, self.model.particles, vals)
         if "position" in vals or "orientation" in vals:
             self.engine.rebuild()
         return self
@@ -275,29 +250,7 @@ class Simulation:
         new = Particles(position=x, radius=np.broadcast_to(np.asarray(radius, float), (m,)), half_shaft=half_shaft,
                         density=density, species=sp, tag=np.broadcast_to(np.asarray(tag, np.int32), (m,)),
                         orientation=orientation, velocity=velocity, angular_velocity=angular_velocity)
-        s = old.read()
-        alive = s["alive"]
-        keep = np.r_[alive, np.ones(m, bool)]
-        # particles taken out may be anywhere, but not nowhere: a non-finite place becomes the origin
-        xs = np.where(alive[:, None] | np.isfinite(s["position"]), s["position"], 0.0)
-        cat = lambda a, b: np.concatenate([a, b])  # noqa: E731
-        both = Particles(position=cat(xs, new.position), radius=cat(p.radius, new.radius),
-                         half_shaft=cat(p.half_shaft, new.half_shaft), density=cat(p.density, new.density),
-                         species=cat(p.species, new.species), tag=cat(p.tag, new.tag),
-                         orientation=cat(s["orientation"], new.orientation),
-                         velocity=cat(np.where(alive[:, None], s["velocity"], 0.0), new.velocity),
-                         angular_velocity=cat(np.where(alive[:, None], s["angular_velocity"], 0.0),
-                                              new.angular_velocity))
-        # checked as a scene is (walls, species, time step), on the particles alive after the addition
-        sub = Particles(position=both.position[keep], radius=both.radius[keep], half_shaft=both.half_shaft[keep],
-                        density=both.density[keep], species=both.species[keep],
-                        orientation=both.orientation[keep])
-        dataclasses.replace(old.model, particles=sub).validate()
-        model = dataclasses.replace(old.model, particles=both)
-        sim = _EngineSimulation(model, validate=False)
-        sim.time_origin = sim.time = old.time
-        sim.state.alive.from_numpy(keep.astype(np.int32))
-        sim.rebuild()
+        sim, alive = engine_with(old, new)
         self._steps_before += old.step_count
         self.engine = sim
         return np.arange(len(alive), len(alive) + m)

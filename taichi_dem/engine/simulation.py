@@ -63,7 +63,7 @@ class Simulation(PairContactsMixin, MotionPassMixin, NeighbourListsMixin, Persis
                *ReadoutMixin.READOUT_FIELDS)
     # how this process runs the steps (backend, threads), not the state: a checkpoint written on one
     # backend resumes on another with the choices of the one it resumes on
-    HOW_IT_RUNS = ("direct_sums", "launch_batch", "max_steps_per_launch", "n_segments", "persistent", "serial",
+    HOW_IT_RUNS = ("launch_batch", "max_steps_per_launch", "n_segments", "persistent", "serial",
                    "steps_per_launch", "workers")
 
     def __init__(self, model: Model, steps_per_launch: int | None = None, force_rod_code: bool = False,
@@ -140,9 +140,8 @@ class Simulation(PairContactsMixin, MotionPassMixin, NeighbourListsMixin, Persis
         self.n_segments = (self.workers + 1) // 2   # persistent kernel: blocks shared by worker pairs
         # persistent kernel: each worker's pair pass takes one run of particles in increasing order and
         # adds body 2's force to its sums directly where all of body 2's owners are in that run (no result
-        # slot, no gather: engine/pairs.py, persistent.py plan_direct_sums); the runs are replanned at
-        # every launch and rebuild
-        self.direct_sums = self.own_sums
+        # slot, no gather: engine/pairs.py, persistent.py plan_direct_sums; ``direct_sums``); the runs
+        # are replanned at every launch and rebuild
         self.pair_range = ti.field(ti.i32, shape=self.workers + 1)   # worker w's run: [pair_range[w], [w + 1])
         self.sums_here = ti.field(ti.i32, shape=self.n)    # 1: all of i's lower owners are in i's run
         self.work = ti.field(ti.i64, shape=(2, self.n_segments))   # its block counters, per phase parity
@@ -217,6 +216,12 @@ class Simulation(PairContactsMixin, MotionPassMixin, NeighbourListsMixin, Persis
                           "using one kernel launch per step instead (slower)", RuntimeWarning)
             self.persistent = False
         self.rebuild()
+
+    @property
+    def direct_sums(self) -> bool:
+        """The persistent kernel sums body 2's share in the pair pass where it can (it needs the owner's
+        own share summed there too)."""
+        return self.own_sums
 
     # ------------------------------------------------------------------ set-up helpers
     @staticmethod

@@ -155,7 +155,7 @@ def restore_checkpoint(sim, h5group) -> dict:
     grid = getattr(sim, "grid", None)
     if grid is not None:
         grid.clear_counters()   # scratch that the sort expects at zero (an older version left it set)
-    sim.nb.clear_sums()         # likewise the pair pass's sums of one worker (engine/pairs.py)
+    sim.nb.clear_sums()         # likewise the lower owners' sums of the pair pass (engine/persistent.py)
     out = {}
     for name in ("rng_state", "config", "extra"):
         out[name] = get_json(h5group, name) if name in h5group else None
