@@ -91,6 +91,32 @@ class ContainerMixin:
         return gap, n_, moves
 
     @ti.func
+    def container_travel(self, off, t_next):
+        """How far (m) the container moves from offset ``off`` to its offset at time ``t_next`` (s, f64):
+        what the plane and cylinder walls' gaps may change by over the step, for the walls' skip
+        (motion.py :meth:`add_wall_forces`). 0 for a container that does not vibrate."""
+        travel = 0.0
+        if ti.static(self.vibrating):
+            off_next, vel_next = self.container_phase(t_next)
+            travel = (off_next - off).norm()
+        return travel
+
+    @ti.func
+    def wall_gap_floor(self, wi, end, off, gap):
+        """A lower bound of wall wi's gap (m) for the walls' skip: ``gap`` (:meth:`wall_gap`) itself, or
+        for a disc the whole plane's gap (a shaft end beyond the disc, at gap 1e30, may move back over
+        it). A gate that is gone stays gone, so its 1e30 may stand."""
+        g = gap
+        if ti.static(self.has_discs):
+            if wi < ti.static(len(self.planes)):
+                p0 = self.plane_point[wi]
+                if ti.static(self.vibrating):
+                    if self.plane_moves[wi]:
+                        p0 += off
+                g = plane_gap(end, p0, self.plane_normal[wi])
+        return g
+
+    @ti.func
     def time_at(self, step, dt64, t0):
         """Time (s, f64) of step number ``step``: the host's ``step_count * dt + time_origin``, the
         same operations, so every path sees the same container phase to the bit."""

@@ -35,7 +35,7 @@ def first_capacity(radius, bounding_radius, has_rods: bool) -> int:
 def per_particle(real: int, capacity: int, wall_slots: int, rods: bool = False) -> dict:
     """Bytes a particle takes, by part (real: 4 or 8 bytes a float)."""
     return dict(particles=48 * real + 3 * 4 + 2 * real + 8 + 6 * real,      # state, bound_r, removed_at, read-out
-                wall_springs=3 * real * max(1, wall_slots) + 3 * real,       # wall_xi, mesh_slot_normal
+                wall_springs=3 * real * max(1, wall_slots) + 4 * real,       # wall_xi, mesh_slot_normal, wall_slack
                 neighbour_slots=capacity * (2 * 2 * 4 + 2 * 3 * real + 8 * real) + 4 * 4 + 6 * real,
                 frames=2 * (13 * real + 1) + 8 * 4)                           # read-out + file buffers
 

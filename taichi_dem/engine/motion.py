@@ -12,6 +12,12 @@ import taichi as ti
 from .contact import step_fraction_in_contact
 from .integrate import is_finite, quat_axis, quat_rotate, symmetric_top_omega
 
+# the walls' skip (MotionPassMixin.add_wall_forces): False looks at every plane and the cylinder at every
+# step (the same forces); WALL_SKIP_SAFETY is the share of the free distance beyond 2 r (to the nearest
+# of them) that a particle and the container may move before it looks again (the rest covers rounding)
+WALL_SKIP = True
+WALL_SKIP_SAFETY = 0.9
+
 
 class MotionPassMixin:
     @ti.func
@@ -44,9 +50,31 @@ class MotionPassMixin:
     def add_wall_forces(self, i, b, x, v, w, r, m, sp, off, wall_vel, t, dt, F, T):
         """F, T (force and torque on particle i) plus those of every wall it touches: planes and the
         cylinder per shaft end, then coils and mesh walls; updates the wall springs ``wall_xi`` (driven by
-        the step's velocities, :meth:`step_velocities`)."""
-        zero = ti.Vector([0.0, 0.0, 0.0])
+        the step's velocities, :meth:`step_velocities`).
+
+        The planes and the cylinder are skipped while ``wall_slack[i]`` > 0 (``wall_skip``): then every
+        shaft end is farther than 2 r from each of them, so none would touch it or reset its spring,
+        and F, T and the springs are what they would be (the same bits). Each look sets the slack to
+        WALL_SKIP_SAFETY of the nearest gap beyond 2 r, less a rounding margin;
+        :meth:`advance_particle` takes off what the particle and the container then move."""
         vh, wh = self.step_velocities(i, b)
+        look = True
+        if ti.static(self.wall_skip):
+            look = self.wall_slack[i] <= 0.0
+        if look:
+            F, T = self.add_plane_and_cylinder_forces(i, b, x, v, w, vh, wh, r, m, sp, off, wall_vel, t, dt, F, T)
+        if ti.static(self.has_coils or self.has_meshes):   # spheres only (Model.validate)
+            f, tq = self.canister_wall_forces(i, x, v, w, vh, wh, r, m, sp, t, dt)
+            F += f
+            T += tq
+        return F, T
+
+    @ti.func
+    def add_plane_and_cylinder_forces(self, i, b, x, v, w, vh, wh, r, m, sp, off, wall_vel, t, dt, F, T):
+        """F, T plus the forces of the planes and the cylinder on particle i (:meth:`add_wall_forces`);
+        with ``wall_skip``, the slack of the skip from the nearest of them."""
+        zero = ti.Vector([0.0, 0.0, 0.0])
+        nearest = ti.cast(1e30, float)
         m_wall = m
         if ti.static(self.share_wall_mass):
             # a rod: the shaft ends in contact this step (as wall_contact will weigh them) share its mass
@@ -71,6 +99,8 @@ class MotionPassMixin:
             if active:
                 for wi in range(ti.static(self.n_walls)):
                     gap, n_, moves = self.wall_gap(wi, end, off, t)
+                    if ti.static(self.wall_skip):
+                        nearest = ti.min(nearest, self.wall_gap_floor(wi, end, off, gap))
                     slot = wi * ti.static(self.n_ends) + e
                     if gap < 1.05 * r:
                         vw = zero
@@ -85,16 +115,22 @@ class MotionPassMixin:
                     elif gap < 2.0 * r:
                         # leaving: a contact that ended cannot have moved a radius in one step
                         self.wall_xi[i, slot] = zero
-        if ti.static(self.has_coils or self.has_meshes):   # spheres only (Model.validate)
-            f, tq = self.canister_wall_forces(i, x, v, w, vh, wh, r, m, sp, t, dt)
-            F += f
-            T += tq
+        if ti.static(self.wall_skip):
+            slack = -1.0
+            if nearest > 2.0 * r:
+                # f32 rounds a gap by a few units in the 7th digit of the coordinates: margin of 1e-5
+                margin = 1e-5 * (r + ti.abs(x).max() + ti.static(self.wall_scale))
+                if ti.static(self.has_rods):
+                    margin += 1e-5 * self.state.half_shaft[i]
+                slack = ti.static(WALL_SKIP_SAFETY) * (nearest - 2.0 * r) - margin
+            self.wall_slack[i] = slack
         return F, T
 
     @ti.func
-    def advance_particle(self, i, nb: ti.template(), c, b, dt, off, wall_vel, ksteps: ti.template(), t,
+    def advance_particle(self, i, nb: ti.template(), c, b, dt, off, wall_vel, travel, ksteps: ti.template(), t,
                          direct: ti.template()):
-        """Forces on particle i from buffer b, integrated into buffer 1 - b; t: the step's start time (s, f64).
+        """Forces on particle i from buffer b, integrated into buffer 1 - b; t: the step's start time (s, f64);
+        travel: how far the container moves over the step (:meth:`container_travel`).
         ``direct``: the pair pass summed the pairs owned by i's lower neighbours into ``nb.low_force``
         and ``nb.low_torque`` (:meth:`pair_pass`), read and cleared here, instead of the gather."""
         g = ti.Vector(self.gravity)
@@ -171,6 +207,12 @@ class MotionPassMixin:
                     q = quat_rotate(q, L * self.state.inv_i_perp[i], dt)
                 self.state.pos[1 - b, i] = x_new
                 self.state.vel[1 - b, i] = v_new
+                if ti.static(self.wall_skip):
+                    # what the particle's shaft ends and the walls moved: the gaps' change is no larger
+                    move = (x_new - x).norm() + travel
+                    if ti.static(self.has_rods):
+                        move += (self.state.shaft[1 - b, i] - self.state.shaft[b, i]).norm()
+                    self.wall_slack[i] -= move
                 if ti.static(self.has_sinks):
                     self.sink_check(i, x_new, t + dt)
                 self.state.vhalf[i] = v_half

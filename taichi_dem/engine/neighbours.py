@@ -153,8 +153,13 @@ class NeighbourListsMixin:
                 x[k] = o + (x[k] - o) - L * ti.floor((x[k] - o) / L)
         self.state.pos[b, i] = x
 
-    def rebuild(self):
-        """Wrap periodic positions, sort into cells and rebuild the neighbour lists (growing on overflow)."""
+    def rebuild(self, moved: bool = True):
+        """Wrap periodic positions, sort into cells and rebuild the neighbour lists (growing on overflow).
+        ``moved`` (the default: a rebuild the host asks for after it wrote the state): every particle
+        looks at the walls in its next step (the walls' skip, motion.py); False for the rebuilds the
+        steps ask for, which move nothing."""
+        if moved:
+            self.forget_wall_gaps()
         if self.persistent:
             self._rebuild_persistent()
             return

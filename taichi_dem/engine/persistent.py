@@ -190,6 +190,7 @@ class PersistentStepMixin:
                     else:
                         ts = self.time_at(step0 + s, dt64, t0)
                         off, wall_vel = self.container_phase(ts)
+                        travel = self.container_travel(off, self.time_at(step0 + s + 1, dt64, t0))
                         if ti.static(self.direct_sums):
                             # a launch marked stalled starts no phase (as :meth:`grab` hands out no block)
                             if ti.atomic_or(self.stalled[None], 0) == 0:
@@ -205,7 +206,7 @@ class PersistentStepMixin:
                         blk = self.grab(w, nbar)
                         while blk < nblk:
                             for i in range(blk * BLOCK, ti.min(self.n, blk * BLOCK + BLOCK)):
-                                self.advance_particle(i, nb, cc, bb, dt, off, wall_vel, 1, ts,
+                                self.advance_particle(i, nb, cc, bb, dt, off, wall_vel, travel, 1, ts,
                                                       ti.static(self.direct_sums))
                             blk = self.grab(w, nbar)
                         nbar = self.barrier(w, nbar)

@@ -29,9 +29,10 @@ class PhaseTimingMixin:
         """The motion pass alone: gather the pair forces, the walls' forces, integrate one step."""
         t = self.time_at(step0, dt64, t0)
         off, wall_vel = self.container_phase(t)
+        travel = self.container_travel(off, self.time_at(step0 + 1, dt64, t0))
         ti.loop_config(serialize=ti.static(self.serial))
         for i in range(self.n):
-            self.advance_particle(i, nb, c, b, dt, off, wall_vel, 1, t, False)
+            self.advance_particle(i, nb, c, b, dt, off, wall_vel, travel, 1, t, False)
 
     def step_phases(self, n: int) -> None:
         """Advance ``n`` steps phase by phase (launch path only): the pair pass, the motion pass, and a

@@ -37,7 +37,7 @@ import os
 import numpy as np
 import taichi as ti
 
-from . import runtime
+from . import motion, runtime
 from .canister_walls import CanisterWallsMixin
 from .cells import CellGrid, NeighbourStore
 from .container import ContainerMixin
@@ -59,8 +59,8 @@ class Simulation(PairContactsMixin, MotionPassMixin, NeighbourListsMixin, Persis
     """A :class:`Model` on Taichi fields. Call :func:`taichi_dem.engine.runtime.init` first."""
 
     # fields rewritten before they are read (the step kernels' counters and flags): not in checkpoints
-    SCRATCH = ("halt", "pair_range", "probe_fail", "run_info", "stalled", "steps_run", "sums_here", "sync", "work",
-               *ReadoutMixin.READOUT_FIELDS)
+    SCRATCH = ("halt", "pair_range", "probe_fail", "run_info", "stalled", "steps_run", "sums_here", "sync",
+               "wall_slack", "work", *ReadoutMixin.READOUT_FIELDS)
     # how this process runs the steps (backend, threads), not the state: a checkpoint written on one
     # backend resumes on another with the choices of the one it resumes on
     HOW_IT_RUNS = ("launch_batch", "max_steps_per_launch", "n_segments", "persistent", "serial",
@@ -191,6 +191,16 @@ class Simulation(PairContactsMixin, MotionPassMixin, NeighbourListsMixin, Persis
             self.plane_normal.from_numpy(np.array([p[1] for p in self.planes], npdt))
             self.plane_moves.from_numpy(np.array([int(p[2]) for p in self.planes], np.int32))
         self.wall_xi.fill(0)
+        # a particle farther than 2 r from every plane and the cylinder skips them until it and the
+        # container may have moved that far (motion.py add_wall_forces); not where a periodic wrap moves
+        # a particle across the domain along a plane's normal. <= 0: look at them in the next step
+        periodic_axes = [k for k in range(2) if self.periodic[k] is not None]
+        self.wall_skip = motion.WALL_SKIP and self.n_walls > 0 and not (periodic_axes and self.has_cylinder) and all(
+            abs(p[1][k]) == 0.0 for p in self.planes for k in periodic_axes)
+        self.wall_scale = max([abs(c) for p in self.planes for c in p[0]]
+                              + ([abs(self.cyl[0]) + abs(self.cyl[1]) + self.cyl[2]] if self.cyl else []) + [0.0])
+        self.wall_slack = ti.field(self.real, shape=self.n if self.wall_skip else 1)
+        self.forget_wall_gaps()
         self.flag = ti.field(ti.i32, shape=())   # bit 0: rebuild needed, bit 1: non-finite value seen
         self.halt = ti.field(ti.i32, shape=())   # the launch path: the flag as a launch found it
         self.steps_run = ti.field(ti.i32, shape=())   # the launch path: steps done since the host reset it
@@ -216,6 +226,12 @@ class Simulation(PairContactsMixin, MotionPassMixin, NeighbourListsMixin, Persis
                           "using one kernel launch per step instead (slower)", RuntimeWarning)
             self.persistent = False
         self.rebuild()
+
+    def forget_wall_gaps(self):
+        """Every particle looks at the planes and the cylinder in its next step (the walls' skip,
+        motion.py): after the host wrote the state (a restore, and every rebuild the host asks for:
+        :meth:`rebuild`)."""
+        self.wall_slack.fill(-1)
 
     @property
     def direct_sums(self) -> bool:
@@ -255,6 +271,7 @@ class Simulation(PairContactsMixin, MotionPassMixin, NeighbourListsMixin, Persis
             bb = (b + sub) % 2
             t = self.time_at(step0 + sub, dt64, t0)
             off, wall_vel = self.container_phase(t)
+            travel = self.container_travel(off, self.time_at(step0 + sub + 1, dt64, t0))
             ti.loop_config(serialize=ti.static(self.serial))
             for i in range(self.n):
                 if self.halt[None] == 0:
@@ -262,7 +279,7 @@ class Simulation(PairContactsMixin, MotionPassMixin, NeighbourListsMixin, Persis
             ti.loop_config(serialize=ti.static(self.serial))
             for i in range(self.n):
                 if self.halt[None] == 0:
-                    self.advance_particle(i, nb, c, bb, dt, off, wall_vel, ksteps, t, False)
+                    self.advance_particle(i, nb, c, bb, dt, off, wall_vel, travel, ksteps, t, False)
         if self.halt[None] == 0:
             self.steps_run[None] += ksteps
 
@@ -304,7 +321,7 @@ class Simulation(PairContactsMixin, MotionPassMixin, NeighbourListsMixin, Persis
         if flag:
             if flag >= 2:
                 raise FloatingPointError(self._nonfinite_message())
-            self.rebuild()
+            self.rebuild(moved=False)
 
     def _step_persistent(self, n: int):
         done = 0
@@ -324,7 +341,7 @@ class Simulation(PairContactsMixin, MotionPassMixin, NeighbourListsMixin, Persis
             if stop == 2:
                 raise FloatingPointError(self._nonfinite_message())
             if stop == 3:          # the lists outgrew the store: the host rebuild grows it
-                self.rebuild()
+                self.rebuild(moved=False)
             elif stop == 4:
                 raise CapacityError("one-sided neighbour entries after a rebuild "
                                     "(internal error: the pair criterion must be symmetric)")

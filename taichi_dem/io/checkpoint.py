@@ -156,6 +156,7 @@ def restore_checkpoint(sim, h5group) -> dict:
     if grid is not None:
         grid.clear_counters()   # scratch that the sort expects at zero (an older version left it set)
     sim.nb.clear_sums()         # likewise the lower owners' sums of the pair pass (engine/persistent.py)
+    sim.forget_wall_gaps()      # and the walls' skip: every particle looks at the walls (engine/motion.py)
     out = {}
     for name in ("rng_state", "config", "extra"):
         out[name] = get_json(h5group, name) if name in h5group else None
