@@ -4,10 +4,11 @@ nothing: runs with the skip and without (``WALL_SKIP`` False: every particle loo
 step) are the same bit for bit, in a container that vibrates, has a cylinder, a disc (a plane with an
 extent, which a particle beyond its rim may pass and come back over) and a gate (a plane that is gone
 from a time on), for spheres and for rods (two shaft ends, each its own gap). Controls: the skip skips
-(most particles hold a positive slack), and a skip that lets particles move 20 times their free distance
-changes the run. And two cases where only the walls or a shaft's turn close the gap: spheres at rest
+(most particles hold a positive slack), and a skip that lets particles move 18 times their free distance
+(20 times the slack it should keep) changes the run. And two cases where only the walls or a shaft's turn close the gap: spheres at rest
 in zero gravity, met by a floor that rises 5 mm (the container's travel must use up the slack), and rods
-spinning in place near the cylinder until their ends strike it (the shaft's turn must). Fast math is off: with it LLVM may contract the two builds' sums differently."""
+spinning in place near the cylinder until their ends strike it (the shaft's turn must). Fast math is
+off: with it LLVM may contract the two builds' sums differently."""
 import numpy as np
 import pytest
 
@@ -95,6 +96,6 @@ def test_skipping_particles_far_from_the_walls_changes_nothing(monkeypatch, case
         # the walls did reach them: every sphere was struck by the floor, every rod's end by the cylinder
         assert np.all(want[1][:16, 2] > 0.05) and np.all(np.hypot(want[0][16:, 0], want[0][16:, 1]) < 9.5e-3)
     if case == "spheres":
-        # control: a slack 20 times the free distance lets particles reach the walls unseen
+        # control: 18 times the free distance (20 times the slack) lets particles reach the walls unseen
         bad, _ = _run(monkeypatch, case, True, 18.0)
         assert not all(np.array_equal(a, b) for a, b in zip(want, bad))

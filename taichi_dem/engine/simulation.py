@@ -195,8 +195,9 @@ class Simulation(PairContactsMixin, MotionPassMixin, NeighbourListsMixin, Persis
         # container may have moved that far (motion.py add_wall_forces); not where a periodic wrap moves
         # a particle across the domain along a plane's normal. <= 0: look at them in the next step
         periodic_axes = [k for k in range(2) if self.periodic[k] is not None]
-        self.wall_skip = motion.WALL_SKIP and self.n_walls > 0 and not (periodic_axes and self.has_cylinder) and all(
-            abs(p[1][k]) == 0.0 for p in self.planes for k in periodic_axes)
+        wraps_across = (bool(periodic_axes) and self.has_cylinder) or any(
+            p[1][k] != 0.0 for p in self.planes for k in periodic_axes)
+        self.wall_skip = motion.WALL_SKIP and self.n_walls > 0 and not wraps_across
         self.wall_scale = max([abs(c) for p in self.planes for c in p[0]]
                               + ([abs(self.cyl[0]) + abs(self.cyl[1]) + self.cyl[2]] if self.cyl else []) + [0.0])
         self.wall_slack = ti.field(self.real, shape=self.n if self.wall_skip else 1)
