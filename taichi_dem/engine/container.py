@@ -68,11 +68,7 @@ class ContainerMixin:
         moves = 0
         if wi < ti.static(len(self.planes)):
             n_ = self.plane_normal[wi]
-            p0 = self.plane_point[wi]
-            if ti.static(self.vibrating):
-                if self.plane_moves[wi]:
-                    p0 += off
-                    moves = 1
+            p0, moves = self.plane_point_at(wi, off)
             gap = plane_gap(end, p0, n_)
             if ti.static(self.has_gates):
                 if t >= self.plane_until_f[wi]:
@@ -109,12 +105,21 @@ class ContainerMixin:
         g = gap
         if ti.static(self.has_discs):
             if wi < ti.static(len(self.planes)):
-                p0 = self.plane_point[wi]
-                if ti.static(self.vibrating):
-                    if self.plane_moves[wi]:
-                        p0 += off
+                p0, moves = self.plane_point_at(wi, off)
                 g = plane_gap(end, p0, self.plane_normal[wi])
         return g
+
+    @ti.func
+    def plane_point_at(self, wi, off):
+        """Plane wi's point (m) with the container at offset ``off``, and 1 if it moves with the
+        container (0 if it stays)."""
+        p0 = self.plane_point[wi]
+        moves = 0
+        if ti.static(self.vibrating):
+            if self.plane_moves[wi]:
+                p0 += off
+                moves = 1
+        return p0, moves
 
     @ti.func
     def time_at(self, step, dt64, t0):

@@ -193,7 +193,8 @@ class Simulation(PairContactsMixin, MotionPassMixin, NeighbourListsMixin, Persis
         self.wall_xi.fill(0)
         # a particle farther than 2 r from every plane and the cylinder skips them until it and the
         # container may have moved that far (motion.py add_wall_forces); not where a periodic wrap moves
-        # a particle across the domain along a plane's normal. <= 0: look at them in the next step
+        # a particle across the domain along a plane's normal. <= 0: look at them in the next step (the
+        # rebuild at the end of __init__ sets every slack so)
         periodic_axes = [k for k in range(2) if self.periodic[k] is not None]
         wraps_across = (bool(periodic_axes) and self.has_cylinder) or any(
             p[1][k] != 0.0 for p in self.planes for k in periodic_axes)
@@ -201,7 +202,6 @@ class Simulation(PairContactsMixin, MotionPassMixin, NeighbourListsMixin, Persis
         self.wall_scale = max([abs(c) for p in self.planes for c in p[0]]
                               + ([abs(self.cyl[0]) + abs(self.cyl[1]) + self.cyl[2]] if self.cyl else []) + [0.0])
         self.wall_slack = ti.field(self.real, shape=self.n if self.wall_skip else 1)
-        self.forget_wall_gaps()
         self.flag = ti.field(ti.i32, shape=())   # bit 0: rebuild needed, bit 1: non-finite value seen
         self.halt = ti.field(ti.i32, shape=())   # the launch path: the flag as a launch found it
         self.steps_run = ti.field(ti.i32, shape=())   # the launch path: steps done since the host reset it
